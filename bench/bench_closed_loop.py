@@ -28,14 +28,15 @@ from marine_gnc.runs.dp_stack import scenario_stack  # noqa: E402
 from marine_gnc.runs.scenario import load_scenario  # noqa: E402
 
 
-def in_process(duration: float) -> float:
-    """Simulated seconds per wall second of the dp_demo loop's four loop objects in one
-    process (``DPStack``: the same trajectory as the four processes, bit for bit)."""
+def in_process(duration: float) -> tuple[float, float]:
+    """Simulated seconds per wall second and per CPU second (one core) of the dp_demo
+    loop's four loop objects in one process (``DPStack``: the same trajectory as the four
+    processes, bit for bit)."""
     stack = scenario_stack(load_scenario('dp_demo'))
     stack.record = False
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     stack.run(duration)
-    return duration / (time.perf_counter() - t0)
+    return (duration / (time.perf_counter() - t0), duration / (time.process_time() - c0))
 
 
 def across_processes(duration: float) -> dict:
@@ -108,13 +109,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--duration', type=float, default=200.0)
     args = ap.parse_args()
-    base = in_process(args.duration)
+    base, base_cpu = in_process(args.duration)
     s = across_processes(args.duration)
     rtf = s['real_time_factor']
     rtf4 = four_processes()
     print(f'closed loop, {args.duration:.0f} s simulated, lockstep, 4 processes + runner')
     print(f'  {"setup":44s} {"real-time factor":>17s} {"ratio":>8s}')
     print(f'  {"in one process (baseline)":44s} {base:17.1f} {1.0:8.2f}')
+    print(f'  {"  the same per CPU second (one core)":44s} {base_cpu:17.1f}')
     print(f'  {"4 node processes (DDS, lockstep)":44s} {rtf4:17.1f} {rtf4 / base:8.3f}')
     print(f'  {"4 node processes + scenario runner recording":44s} {rtf:17.1f} '
           f'{rtf / base:8.3f}')

@@ -125,7 +125,7 @@ def world_position(x: float, y: float, z: float, world_ned: bool) -> np.ndarray:
 def finite(*values: Any) -> bool:
     """True when every number in every argument is finite."""
     try:
-        return all(bool(np.all(np.isfinite(np.asarray(v, dtype=float)))) for v in values)
+        return all(bool(np.isfinite(np.asarray(v, dtype=float)).all()) for v in values)
     except (TypeError, ValueError):
         return False
 

@@ -190,6 +190,20 @@ def test_gnss_lever_arm_and_dropouts():
     assert np.allclose(times, [0, 1, 2, 3, 4, 8, 9], atol=1e-9)
 
 
+@pytest.mark.parametrize('rate, period',
+                         [(2.0, 0.3), (2.0, 0.15), (2.0, 0.27), (5.0, 0.1), (1.0, 0.35)])
+def test_gnss_rate_does_not_depend_on_the_sampling(rate, period):
+    # Issue 17: scheduling from the sample time (t + 1/rate) gave 1.67 Hz at 0.3 s.
+    g = Gnss(rate=rate)
+    ts = np.arange(0.0, 600.0, period)
+    n = sum(g.available(float(t)) for t in ts)
+    assert n / 600.0 == pytest.approx(rate, abs=1.0 / 600.0), n
+    # and never two fixes inside one grid interval
+    g = Gnss(rate=rate)
+    got = ts[[g.available(float(t)) for t in ts]]
+    assert np.all(np.diff(np.floor(got * rate + 1e-9)) >= 1)
+
+
 def test_plant_is_reproducible_from_seed():
     v = load_vessel()
 

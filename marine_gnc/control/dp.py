@@ -43,7 +43,7 @@ def _vec3(name: str, x, positive: bool = False, nonneg: bool = False) -> np.ndar
         a = np.full(3, float(a))
     if a.shape != (3,):
         raise ValueError(f'{name} must have 3 elements (surge, sway, yaw), got shape {a.shape}')
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f'{name} contains NaN or Inf')
     if positive and np.any(a <= 0):
         raise ValueError(f'{name} must be positive, got {a.tolist()}')
@@ -132,7 +132,7 @@ def pid_gain(name: str, K) -> np.ndarray:
     if a.shape != (3, 3):
         raise ValueError(f'{name} must be a scalar, 3 diagonal values or a 3x3 matrix, '
                          f'got shape {a.shape}')
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f'{name} contains NaN or Inf')
     return a.copy()
 

@@ -129,13 +129,28 @@ class ReferenceModel3:
 
     def _field(self, s: np.ndarray) -> np.ndarray:
         """Saturated vector field of the cascade; s is (3 states, 3 DOF)."""
-        rf, x, v = s
-        w, z = self.wn, self.zeta
-        v_s = np.clip(v, -self.v_max, self.v_max)
-        a = np.clip(w * w * (rf - x) - 2.0 * z * w * v_s, -self.a_max, self.a_max)
-        # At the velocity limit, stop accelerating further outwards (no wind-up of v).
-        a = np.where((np.abs(v) >= self.v_max) & (np.sign(a) == np.sign(v)), 0.0, a)
-        return np.array([w * (self._r - rf), v_s, a])
+        out = np.zeros((3, 3))
+        for i in range(3):
+            out[:, i] = self._dof_field(i)(*s[:, i].tolist())
+        return out
+
+    def _dof_field(self, i: int):
+        """The field of DOF i as a function of (r_f, x, v) in Python floats.
+
+        The same IEEE operations in the same order as the array form (bit for bit); the DOF
+        are decoupled, and a dozen numpy calls on 3-vectors cost more than this arithmetic.
+        """
+        w, v_max, a_max = float(self.wn[i]), float(self.v_max[i]), float(self.a_max[i])
+        ww, zw2, r = w * w, 2.0 * float(self.zeta[i]) * w, float(self._r[i])
+
+        def field(rf: float, x: float, v: float) -> tuple[float, float, float]:
+            v_s = min(max(v, -v_max), v_max)
+            a = min(max(ww * (rf - x) - zw2 * v_s, -a_max), a_max)
+            # At the velocity limit, stop accelerating further outwards (no wind-up of v).
+            if abs(v) >= v_max and (a > 0) - (a < 0) == (v > 0) - (v < 0):
+                a = 0.0
+            return w * (r - rf), v_s, a
+        return field
 
     def update(self, r=None, dt: float = 0.1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance by ``dt`` and return (eta_d, eta_d_dot, eta_d_ddot).
@@ -159,15 +174,19 @@ class ReferenceModel3:
             w, z = self.wn, self.zeta
             self._a = w * w * (self._rf - self._x) - 2.0 * z * w * self._v
         else:
-            s = np.array([self._rf, self._x, self._v])
-            k1 = self._field(s)
-            k2 = self._field(s + 0.5 * dt * k1)
-            k3 = self._field(s + 0.5 * dt * k2)
-            k4 = self._field(s + dt * k3)
-            s = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            s[2] = np.clip(s[2], -self.v_max, self.v_max)
-            self._rf, self._x, self._v = s
-            self._a = self._field(s)[2]
+            h, d6 = 0.5 * dt, dt / 6.0
+            for i in range(3):
+                f = self._dof_field(i)
+                s0 = (float(self._rf[i]), float(self._x[i]), float(self._v[i]))
+                k1 = f(*s0)
+                k2 = f(*(a + h * b for a, b in zip(s0, k1)))
+                k3 = f(*(a + h * b for a, b in zip(s0, k2)))
+                k4 = f(*(a + dt * b for a, b in zip(s0, k3)))
+                rf, x, v = (x0 + d6 * (a + 2.0 * b + 2.0 * e + g)
+                            for x0, a, b, e, g in zip(s0, k1, k2, k3, k4))
+                v = min(max(v, -float(self.v_max[i])), float(self.v_max[i]))
+                self._rf[i], self._x[i], self._v[i] = rf, x, v
+                self._a[i] = f(rf, x, v)[2]
         h = self.heading_index
         if h is not None and abs(self._x[h]) > 2.0 * math.pi:
             # Re-centre the unwrapped heading states by whole turns (keeps them bounded).

@@ -90,6 +90,16 @@ class ThrusterLayout:
                 self.columns.append((i, 'y'))
             else:
                 self.columns.append((i, 'x'))
+        B = np.zeros((3, len(self.columns)))
+        for j, (i, axis) in enumerate(self.columns):
+            t = self.thrusters[i]
+            if axis == 'x':
+                B[:, j] = (1.0, 0.0, -t.y)   # N = x Fy - y Fx
+            else:
+                B[:, j] = (0.0, 1.0, t.x)
+        # Built once (the layout does not change); the property hands out copies.
+        self._B_ext = B
+        self._B_ext.setflags(write=False)
 
     @property
     def names(self) -> list[str]:
@@ -109,14 +119,7 @@ class ThrusterLayout:
     @property
     def B_ext(self) -> np.ndarray:
         """3 x n_ext configuration matrix: tau = [X, Y, N] = B_ext f (Section 12.3)."""
-        B = np.zeros((3, self.n_ext))
-        for j, (i, axis) in enumerate(self.columns):
-            t = self.thrusters[i]
-            if axis == 'x':
-                B[:, j] = (1.0, 0.0, -t.y)   # N = x Fy - y Fx
-            else:
-                B[:, j] = (0.0, 1.0, t.x)
-        return B
+        return self._B_ext.copy()
 
     def ext_from_thrust_angle(self, thrust: np.ndarray, angle: np.ndarray) -> np.ndarray:
         """Extended thrust f of per-actuator thrusts (N) and angles (rad)."""
@@ -157,7 +160,7 @@ class ThrusterLayout:
 
     def tau(self, thrust: np.ndarray, angle: np.ndarray) -> np.ndarray:
         """Generalized force [X, Y, N] of per-actuator thrusts and angles."""
-        return self.B_ext @ self.ext_from_thrust_angle(thrust, angle)
+        return self._B_ext @ self.ext_from_thrust_angle(thrust, angle)
 
     def index(self, name: str) -> int:
         """Index of the actuator called ``name`` (KeyError if none)."""
@@ -216,23 +219,37 @@ class ThrusterDynamics:
         self.thrust = np.zeros(layout.n)
         self.angle = np.zeros(layout.n)
         self.failed = np.zeros(layout.n, dtype=bool)
+        self._decay: dict[float, list[float]] = {}
 
     def step(self, thrust_cmd: np.ndarray, angle_cmd: np.ndarray, dt: float) -> None:
         """Advance the actuator states by ``dt`` seconds towards the commands."""
+        decay = self._decay.get(dt)
+        if decay is None:
+            if len(self._decay) > 8:
+                self._decay.clear()
+            decay = self._decay[dt] = [math.exp(-dt / t.time_constant)
+                                       for t in self.layout.thrusters]
+        # Python floats in the loop: per-element numpy indexing costs more than the arithmetic.
+        cmds = np.asarray(thrust_cmd, dtype=float).tolist()
+        angle_cmds = np.asarray(angle_cmd, dtype=float).tolist()
+        thrust, angle = self.thrust.tolist(), self.angle.tolist()
+        failed = self.failed.tolist()
         for i, t in enumerate(self.layout.thrusters):
-            if self.failed[i]:
-                self.thrust[i] = 0.0
+            if failed[i]:
+                thrust[i] = 0.0
                 continue
-            cmd = min(max(float(thrust_cmd[i]), t.min_thrust), t.max_thrust)
+            cmd = min(max(cmds[i], t.min_thrust), t.max_thrust)
             # Exact first-order response over dt, then the rate limit.
-            target = cmd + (self.thrust[i] - cmd) * math.exp(-dt / t.time_constant)
-            d = target - self.thrust[i]
+            target = cmd + (thrust[i] - cmd) * decay[i]
+            d = target - thrust[i]
             lim = t.rate_limit * dt
-            self.thrust[i] += min(max(d, -lim), lim)
+            thrust[i] += min(max(d, -lim), lim)
             if t.kind == 'azimuth':
-                da = ssa(float(angle_cmd[i]) - self.angle[i])
+                da = ssa(angle_cmds[i] - angle[i])
                 lim_a = t.max_angle_rate * dt
-                self.angle[i] = ssa(self.angle[i] + min(max(da, -lim_a), lim_a))
+                angle[i] = ssa(angle[i] + min(max(da, -lim_a), lim_a))
+        self.thrust[:] = thrust
+        self.angle[:] = angle
 
     def tau(self) -> np.ndarray:
         """Generalized force [X, Y, N] produced now."""

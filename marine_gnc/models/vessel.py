@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 
 from marine_gnc.config import Section, load_yaml, resolve
-from marine_gnc.kinematics import Rz
 from marine_gnc.models.thrusters import ThrusterLayout
 
 
@@ -94,6 +93,17 @@ class VesselModel:
         n = 20
         self._strip_x = (np.arange(n) + 0.5) * self.L / n - self.L / 2
         self._strip_dx = self.L / n
+        # The right-hand side below runs in Python floats: on 3-vectors every numpy call
+        # costs more than its arithmetic (4x faster per RK4 step, bench/bench_plant.py).
+        # C(nu_r) = C_RB + C_A of m2c's symmetrized matrices: only M11, M22, M23 enter.
+        Ms = 0.5 * (self.M_RB + self.M_RB.T) + 0.5 * (self.M_A + self.M_A.T)
+        self._c_m = (float(Ms[0, 0]), float(Ms[1, 1]), float(Ms[1, 2]))
+        self._minv = tuple(float(a) for a in self.Minv.ravel())
+        self._d_lin = tuple(float(a) for a in self.D_lin.ravel())
+        S = self.L * (self.B + 2.0 * self.T)
+        self._k_surge = 0.5 * self.rho * S * self.surge_cd
+        self._k_cross = 0.5 * self.rho * self.T * self.crossflow_cd * self._strip_dx
+        self._xs = tuple(float(a) for a in self._strip_x)
 
     @property
     def D(self) -> np.ndarray:
@@ -106,15 +116,48 @@ class VesselModel:
 
     def damping(self, nu_r: np.ndarray) -> np.ndarray:
         """Damping force D(nu_r) nu_r: linear plus surge resistance and cross-flow drag."""
-        u, v, r = nu_r
-        S = self.L * (self.B + 2.0 * self.T)
-        X = 0.5 * self.rho * S * self.surge_cd * abs(u) * u
-        vx = v + self._strip_x * r
-        f = 0.5 * self.rho * self.T * self.crossflow_cd * np.abs(vx) * vx * self._strip_dx
-        return self.D_lin @ nu_r + np.array([X, f.sum(), (self._strip_x * f).sum()])
+        u, v, r = (float(a) for a in nu_r)
+        return np.array(self._damping(u, v, r))
+
+    def _damping(self, u: float, v: float, r: float) -> tuple[float, float, float]:
+        # Cross-flow drag by strip theory over 20 strips (Fossen (6.118)), then linear D.
+        Y = N = 0.0
+        for x in self._xs:
+            w = v + x * r
+            f = abs(w) * w
+            Y += f
+            N += x * f
+        d = self._d_lin
+        return (d[0] * u + d[1] * v + d[2] * r + self._k_surge * abs(u) * u,
+                d[3] * u + d[4] * v + d[5] * r + self._k_cross * Y,
+                d[6] * u + d[7] * v + d[8] * r + self._k_cross * N)
+
+    def _rhs(self, psi: float, u: float, v: float, r: float, tau: tuple,
+             v_c: tuple) -> tuple:
+        """eta_dot and nu_dot of x = [N, E, psi, u, v, r] in floats (see derivatives)."""
+        c, s = math.cos(psi), math.sin(psi)
+        u_c = c * v_c[0] + s * v_c[1]
+        v_cb = -s * v_c[0] + c * v_c[1]
+        ur, vr = u - u_c, v - v_cb
+        m11, m22, m23 = self._c_m
+        a = m22 * vr + m23 * r            # C(nu_r) nu_r = [-a r, b r, a ur - b vr]
+        b = m11 * ur
+        dX, dY, dN = self._damping(ur, vr, r)
+        fX = tau[0] + a * r - dX
+        fY = tau[1] - b * r - dY
+        fN = tau[2] - (a * ur - b * vr) - dN
+        mi = self._minv
+        return (c * u - s * v, s * u + c * v, r,
+                mi[0] * fX + mi[1] * fY + mi[2] * fN + r * v_cb,
+                mi[3] * fX + mi[4] * fY + mi[5] * fN - r * u_c,
+                mi[6] * fX + mi[7] * fY + mi[8] * fN)
 
     def derivatives(self, x: np.ndarray, tau: np.ndarray, v_c: np.ndarray) -> np.ndarray:
         """State derivative of x = [N, E, psi, u, v, r].
+
+        eta_dot = R(psi) nu and M nu_r_dot = tau - C(nu_r) nu_r - D(nu_r) nu_r with
+        nu_r = nu - nu_c, nu_dot = nu_r_dot + [r v_c, -r u_c, 0] (irrotational current
+        constant in NED).
 
         Parameters
         ----------
@@ -125,20 +168,24 @@ class VesselModel:
         v_c : numpy.ndarray
             Current velocity in NED [V_N, V_E] (m/s, the direction the water moves to).
         """
-        psi = x[2]
-        nu = x[3:6]
-        c, s = math.cos(psi), math.sin(psi)
-        u_c = c * v_c[0] + s * v_c[1]
-        v_c_b = -s * v_c[0] + c * v_c[1]
-        nu_r = nu - np.array([u_c, v_c_b, 0.0])
-        nu_r_dot = self.Minv @ (tau - self.C(nu_r) @ nu_r - self.damping(nu_r))
-        r = nu[2]
-        nu_dot = nu_r_dot + np.array([r * v_c_b, -r * u_c, 0.0])
-        return np.concatenate((Rz(psi) @ nu, nu_dot))
+        x = [float(a) for a in x]
+        return np.array(self._rhs(x[2], x[3], x[4], x[5], tuple(float(a) for a in tau),
+                                  (float(v_c[0]), float(v_c[1]))))
 
     def step(self, x: np.ndarray, tau: np.ndarray, v_c: np.ndarray, dt: float) -> np.ndarray:
-        """Fixed-step RK4 with tau and current held over the step."""
-        return rk4(lambda z: self.derivatives(z, tau, v_c), x, dt)
+        """Fixed-step RK4 with tau and current held over the step (classical, as :func:`rk4`,
+        here on floats)."""
+        n, e, p, u, v, r = (float(a) for a in x)
+        tau = tuple(float(a) for a in tau)
+        v_c = (float(v_c[0]), float(v_c[1]))
+        f, h = self._rhs, 0.5 * dt
+        k1 = f(p, u, v, r, tau, v_c)
+        k2 = f(p + h * k1[2], u + h * k1[3], v + h * k1[4], r + h * k1[5], tau, v_c)
+        k3 = f(p + h * k2[2], u + h * k2[3], v + h * k2[4], r + h * k2[5], tau, v_c)
+        k4 = f(p + dt * k3[2], u + dt * k3[3], v + dt * k3[4], r + dt * k3[5], tau, v_c)
+        d6 = dt / 6.0
+        return np.array([x0 + d6 * (a + 2.0 * b + 2.0 * c + d)
+                         for x0, a, b, c, d in zip((n, e, p, u, v, r), k1, k2, k3, k4)])
 
 
 def supply_matrices(M_bis: np.ndarray, D_bis: np.ndarray, m: float, L: float,

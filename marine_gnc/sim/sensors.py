@@ -43,12 +43,21 @@ class Gnss:
     jump_windows: list = field(default_factory=list)
     enabled: bool = True
     _next_t: float = 0.0
+    _t0: float | None = None
 
     def available(self, t: float) -> bool:
-        """True when a fix is due at time ``t`` (and advances the schedule)."""
+        """True when a fix is due at time ``t`` (and advances the schedule).
+
+        The fixes are due at t0 + k / rate (k = 0, 1, ...; t0 the first sample time),
+        whatever the sampling: sampled every 0.3 s, a 2 Hz receiver delivers 2 fixes per
+        second (one per grid time passed), not one per 0.5 s after each sample.
+        """
+        if self._t0 is None or t < self._t0:
+            self._t0 = t
         if t + 1e-9 < self._next_t:
             return False
-        self._next_t = t + 1.0 / self.rate
+        k = math.floor((t - self._t0) * self.rate + 1e-9) + 1.0
+        self._next_t = self._t0 + k / self.rate
         if not self.enabled:
             return False
         return not any(a <= t < b for a, b in self.dropout_windows)

@@ -1,0 +1,163 @@
+"""Benchmark: the in-process DP loop and the plant against PythonVehicleSimulator (not a test).
+
+    .venv/bin/python bench/bench_pvs.py [--pvs DIR] [--baseline REV] [--reps 7] [--seconds 60]
+
+Candidates, each in its own subprocess (so that two versions of ``marine_gnc`` can be
+compared), run round-robin ``--reps`` times (interleaved: a load change hits every candidate
+alike) and timed in CPU time (``time.process_time``) per simulated second; the min and the
+median over the repetitions are printed, with the numpy version.
+
+- ``pvs``: PythonVehicleSimulator's (PVS, Fossen's own Python simulator) supply vessel in
+  ``DPcontrol`` mode, its ``mainLoop.simulate`` loop without the logging (the loop appends a
+  row to a growing array every step, which is quadratic): ``DPcontrol`` (PID by pole
+  placement + pseudo-inverse allocation) every step, ``dynamics`` (3 DOF, Euler) and
+  ``attitudeEuler``.
+- ``loop``: ours, the in-process DP loop at the same step: ``Plant.step`` (RK4, C(nu),
+  cross-flow drag, thruster dynamics, current, wind, waves), and at 10 Hz the reference model,
+  the ``pid`` law and the QP allocation with rate limits.
+- ``plant``: ``Plant.step`` alone.
+- ``loop@REV``, ``plant@REV``: the same on the code of git revision ``--baseline`` (the
+  figure "today" of issue 17), exported with ``git archive`` to a scratch folder.
+
+PVS is not a dependency and is not in the repository: give its checkout with ``--pvs``
+(the folder holding ``python_vehicle_simulator``, e.g. ``PythonVehicleSimulator/src``) or
+``PVS_PATH``; without it the PVS rows are left out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _pvs_loop(seconds: float, dt: float) -> float:
+    import numpy as np
+    from python_vehicle_simulator.lib.gnc import attitudeEuler
+    from python_vehicle_simulator.vehicles.supply import supply
+    vehicle = supply('DPcontrol', 5.0, 5.0, 10.0, 0.5, 225.0)
+    eta = np.zeros(6)
+    nu, u_actual = vehicle.nu, vehicle.u_actual
+    n = int(round(seconds / dt))
+    t0 = time.process_time()
+    for _ in range(n):
+        u_control = vehicle.DPcontrol(eta, nu, dt)
+        nu, u_actual = vehicle.dynamics(eta, nu, u_actual, u_control, dt)
+        eta = attitudeEuler(eta, nu, dt)
+    return time.process_time() - t0
+
+
+def _our_loop(seconds: float, dt: float, plant_only: bool) -> float:
+    import math
+
+    import numpy as np
+    from marine_gnc.allocation.thrust_allocation import ThrustAllocator
+    from marine_gnc.control.dp import make_law
+    from marine_gnc.control.reference import ReferenceModel3
+    from marine_gnc.models.vessel import load_vessel
+    from marine_gnc.sim.vessel import Plant
+    vessel = load_vessel('supply_vessel')
+    plant = Plant(vessel, dt=dt, seed=1)
+    ref = ReferenceModel3(wn=0.05, v_max=[1.0, 1.0, math.radians(3.0)],
+                          a_max=[0.05, 0.05, math.radians(0.3)])
+    law = make_law('pid', vessel)
+    alloc = ThrustAllocator(vessel.layout)
+    setpoint = np.array([5.0, 5.0, math.radians(10.0)])
+    per = max(1, int(round(0.1 / dt)))
+    n = int(round(seconds / dt))
+    res = None
+    t0 = time.process_time()
+    for k in range(n):
+        if not plant_only and k % per == 0:
+            eta_d, eta_d_dot, eta_d_ddot = ref.update(setpoint, 0.1)
+            tau = law.update(plant.eta, plant.nu, eta_d, eta_d_dot, eta_d_ddot, dt=0.1)
+            res = alloc.allocate(tau, previous=res, dt=0.1)
+            plant.thrust_cmd[:] = res.thrust
+            plant.angle_cmd[:] = res.angle
+        elif plant_only and k == 0:
+            plant.thrust_cmd[:] = 0.3 * np.array([t.max_thrust for t in vessel.layout.thrusters])
+        plant.step()
+    return time.process_time() - t0
+
+
+def worker(kind: str, seconds: float, dt: float) -> None:
+    """Run one candidate once and print its CPU seconds (in a fresh process)."""
+    if kind == 'pvs':
+        cpu = _pvs_loop(seconds, dt)
+    else:
+        cpu = _our_loop(seconds, dt, plant_only=(kind == 'plant'))
+    print(json.dumps({'cpu': cpu}))
+
+
+def _export(rev: str) -> Path:
+    out = Path(tempfile.mkdtemp(prefix='bench_pvs_'))
+    arch = subprocess.run(['git', '-C', str(REPO), 'archive', rev, 'marine_gnc', 'config'],
+                          check=True, capture_output=True).stdout
+    subprocess.run(['tar', '-x', '-C', str(out)], input=arch, check=True)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--pvs', default=os.environ.get('PVS_PATH', ''),
+                    help='folder holding python_vehicle_simulator (PVS src/)')
+    ap.add_argument('--baseline', default='',
+                    help='git revision to compare "today" against (e.g. c15b663)')
+    ap.add_argument('--reps', type=int, default=7)
+    ap.add_argument('--seconds', type=float, default=60.0, help='simulated s per run')
+    ap.add_argument('--dt', type=float, nargs='+', default=[0.05, 0.02])
+    ap.add_argument('--worker', default='', help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:
+        worker(args.worker, args.seconds, args.dt[0])
+        return
+    import numpy
+    roots = {'': REPO}
+    if args.baseline:
+        roots['@' + args.baseline] = _export(args.baseline)
+    cands = []
+    if args.pvs and (Path(args.pvs) / 'python_vehicle_simulator').is_dir():
+        cands.append(('pvs', 'pvs', Path(args.pvs)))
+    elif args.pvs:
+        sys.exit(f'--pvs {args.pvs}: no python_vehicle_simulator folder there')
+    for tag, root in roots.items():
+        cands += [(f'loop{tag}', 'loop', root), (f'plant{tag}', 'plant', root)]
+    print(f'numpy {numpy.__version__}, python {sys.version.split()[0]}, '
+          f'{os.cpu_count()} CPUs; {args.seconds:.0f} s simulated per run, '
+          f'{args.reps} interleaved repetitions, CPU time')
+    for dt in args.dt:
+        cpu = {name: [] for name, _, _ in cands}
+        for _ in range(args.reps):
+            for name, kind, root in cands:
+                env = dict(os.environ, PYTHONPATH=str(root))
+                out = subprocess.run(
+                    [sys.executable, str(Path(__file__).resolve()), '--worker', kind,
+                     '--seconds', str(args.seconds), '--dt', str(dt)],
+                    env=env, check=True, capture_output=True, text=True, cwd=str(root))
+                cpu[name].append(json.loads(out.stdout.strip().splitlines()[-1])['cpu'])
+        print(f'\nstep {dt} s: CPU ms per simulated second (min / median)')
+        per_s = {k: [c / args.seconds * 1e3 for c in v] for k, v in cpu.items()}
+        for name, v in per_s.items():
+            print(f'  {name:22s} {min(v):8.2f} / {statistics.median(v):8.2f}')
+        if 'pvs' in per_s:
+            med = statistics.median
+            print(f'  loop / pvs              {min(per_s["loop"]) / min(per_s["pvs"]):.2f}x '
+                  f'(median {med(per_s["loop"]) / med(per_s["pvs"]):.2f}x)')
+        for tag in roots:
+            if tag:
+                for kind in ('plant', 'loop'):
+                    a, b = per_s[kind + tag], per_s[kind]
+                    print(f'  {kind} speed-up vs {tag[1:]:9s} {min(a) / min(b):.2f}x '
+                          f'(median {statistics.median(a) / statistics.median(b):.2f}x)')
+
+
+if __name__ == '__main__':
+    main()
