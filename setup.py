@@ -20,6 +20,7 @@ EXECUTABLES = [
     'bag_recorder',
     'bag_player',
     'analyze',
+    'bag_recover',
     'scenario',
     'setpoint',
     'campaign',

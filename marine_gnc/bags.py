@@ -1,12 +1,23 @@
-"""rosbag2 bags with ``rosbags``: a split-capable writer and a checked reader (no ROS here).
+"""rosbag2 bags: a split-capable, crash-safe writer, a checked reader, recovery (no ROS here).
 
 The writer takes serialized CDR bytes (what an rclpy ``raw=True`` subscription hands over),
 so nothing is deserialized and serialized again. A bag is a directory in the layout
 Jazzy's ``rosbag2`` writes: ``<name>_0.mcap`` (or ``.db3``), ``<name>_1.mcap`` ... and a
-version-9 ``metadata.yaml``. Why a wrapper around ``rosbags.rosbag2.Writer``: that writer
-has one storage file per bag and writes ``ros_distro: rosbags``; splitting by size or
-duration, the distro name and a ``metadata.yaml`` that is rewritten at every split (so
-that a recorder killed hard still leaves the finished splits readable) are added here.
+version-9 ``metadata.yaml``. MCAP files are written with the ``mcap`` library, sqlite3
+files with ``rosbags.rosbag2.Writer``; ``metadata.yaml`` (the distro name, splitting by
+size or duration, rewritten at every split so that the finished splits of a recorder killed
+hard stay readable) is written here.
+
+Crash safety (MCAP): rosbags' writer keeps the chunk in progress in memory until it holds
+1 MiB (a fixed size, no option and no flush call), which at the 100 Hz of an odometry topic
+is minutes of messages. The ``mcap`` writer's ``flush()`` closes the chunk in progress and
+writes it out, so :class:`BagWriter` with ``flush_interval`` closes a chunk at most that
+long after its first message (checked on every write and by :meth:`BagWriter.flush_if_due`
+from a timer) and fsyncs the file: a process killed with SIGKILL, or a power cut, loses at
+most the messages of the last ``flush_interval``. Such a bag has no MCAP summary and footer
+and no (or an old) ``metadata.yaml``; :func:`recover_bag` (the ``bag_recover`` command,
+like rosbag2's ``reindex``) rewrites each unfinished file from its complete chunks and
+rebuilds ``metadata.yaml`` from the files.
 
 Errors are :class:`BagError` and name the file: an output path that exists, a directory
 without ``metadata.yaml``, a truncated or corrupt storage file, an unknown storage id.
@@ -16,11 +27,14 @@ A message that does not deserialize is skipped and counted (``BagReader.corrupt`
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import os
 from pathlib import Path
+import re
 import shutil
 import struct
+import threading
+import time
 from typing import Any, Iterator
 
 STORAGES = ('mcap', 'sqlite3')
@@ -28,6 +42,12 @@ _SUFFIX = {'mcap': '.mcap', 'sqlite3': '.db3'}
 METADATA = 'metadata.yaml'
 #: The metadata version Jazzy's rosbag2 writes (QoS profiles as a YAML list, enums as names).
 VERSION = 9
+#: Bytes of messages per MCAP chunk before it is closed regardless of time (as rosbags).
+CHUNK_SIZE = 2 ** 20
+#: Name of the MCAP metadata record that holds the bag's custom_data (read by recovery).
+CUSTOM_DATA_RECORD = 'marine_gnc.custom_data'
+#: The clock of ``flush_interval`` (wall time that never jumps; a test replaces it).
+_now = time.monotonic
 
 
 class BagError(Exception):
@@ -74,12 +94,139 @@ def _to_qos(p: dict):
                liveliness_lease_duration=inf, avoid_ros_namespace_conventions=False)
 
 
+def _qos_yaml(qos: list) -> str:
+    """The ``offered_qos_profiles`` string of an MCAP channel (version 9), as rosbag2 and
+    rosbags write it: the YAML of the list of profiles."""
+    from io import StringIO
+    from rosbags.rosbag2.metadata import dump_qos_v9
+    from ruamel.yaml import YAML
+    dumped = dump_qos_v9(list(qos))
+    if isinstance(dumped, str):
+        return dumped
+    stream = StringIO()
+    yaml = YAML(typ='safe')
+    yaml.default_flow_style = False
+    yaml.dump(dumped, stream)
+    return stream.getvalue().strip()
+
+
+class _McapFile:
+    """One MCAP storage file of a bag, written with the ``mcap`` library (profile ros2).
+
+    Schemas are the ``ros2msg`` text rosbags generates from the typestore (what rosbag2
+    stores), channels carry ``offered_qos_profiles``, chunks are uncompressed with CRCs.
+    """
+
+    def __init__(self, path: Path, typestore):
+        from mcap.writer import CompressionType, Writer
+        self.path = path
+        self.typestore = typestore
+        try:
+            self.file = open(path, 'xb')
+        except OSError as exc:
+            raise BagError(f'{path}: cannot create the storage file: {exc}') from exc
+        self.writer = Writer(self.file, chunk_size=CHUNK_SIZE,
+                             compression=CompressionType.NONE)
+        self.writer.start(profile='ros2', library='marine_gnc.bags (mcap)')
+        self.schemas: dict[str, int] = {}
+        self.channels: dict[str, int] = {}
+
+    def add_connection(self, topic: str, msgtype: str, qos: list) -> None:
+        if msgtype not in self.schemas:
+            msgdef, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
+            fmt = 'ros2idl' if msgdef.startswith('=' * 80 + '\nIDL: ') else 'ros2msg'
+            self.schemas[msgtype] = self.writer.register_schema(msgtype, fmt, msgdef.encode())
+        self.channels[topic] = self.writer.register_channel(
+            topic, 'cdr', self.schemas[msgtype], {'offered_qos_profiles': _qos_yaml(qos)})
+
+    def write(self, topic: str, t_ns: int, data: bytes) -> None:
+        self.writer.add_message(self.channels[topic], log_time=t_ns, data=bytes(data),
+                                publish_time=t_ns)
+
+    def add_metadata(self, name: str, data: dict) -> None:
+        self.writer.add_metadata(name, data)
+
+    def flush(self) -> None:
+        """Close the chunk in progress, write it out and fsync (power-cut safe)."""
+        self.writer.flush()
+        os.fsync(self.file.fileno())
+
+    def close(self, metadata_yaml: str) -> None:
+        """Summary, footer; the bag's metadata as rosbag2's MCAP plugin stores it."""
+        self.writer.add_metadata('rosbag2', {'serialized_metadata': metadata_yaml})
+        self.writer.finish()
+        self.file.flush()
+        os.fsync(self.file.fileno())
+        self.file.close()
+
+
 @dataclass
 class _Split:
     path: str
     start: int
     end: int
     count: int
+
+
+@dataclass
+class TopicInfo:
+    """One topic of a bag's metadata."""
+
+    name: str
+    msgtype: str
+    qos: list                   # offered_qos_profiles as metadata version 9 dumps them
+    type_hash: str
+    count: int
+
+
+def metadata_info(storage: str, splits: list, topics: list[TopicInfo], custom_data: dict,
+                  ros_distro: str) -> dict:
+    """The ``rosbag2_bagfile_information`` of a bag (version 9, as Jazzy writes it)."""
+    done = [s for s in splits if s.count]
+    start = min((s.start for s in done), default=0)
+    end = max((s.end for s in done), default=0)
+    return {
+        'version': VERSION,
+        'storage_identifier': storage,
+        'duration': {'nanoseconds': max(0, end - start)},
+        'starting_time': {'nanoseconds_since_epoch': start},
+        'message_count': sum(s.count for s in splits),
+        'topics_with_message_count': [
+            {'topic_metadata': {
+                'name': t.name, 'type': t.msgtype, 'serialization_format': 'cdr',
+                'offered_qos_profiles': t.qos, 'type_description_hash': t.type_hash},
+             'message_count': t.count}
+            for t in topics],
+        'compression_format': '',
+        'compression_mode': '',
+        'relative_file_paths': [s.path for s in splits],
+        'files': [{'path': s.path,
+                   'starting_time': {'nanoseconds_since_epoch': s.start},
+                   'duration': {'nanoseconds': s.end - s.start},
+                   'message_count': s.count} for s in splits],
+        'custom_data': dict(custom_data),
+        'ros_distro': ros_distro,
+    }
+
+
+def _yaml_text(data: dict) -> str:
+    from io import StringIO
+    from ruamel.yaml import YAML
+    yaml = YAML(typ='safe')
+    yaml.default_flow_style = False
+    stream = StringIO()
+    yaml.dump(data, stream)
+    return stream.getvalue()
+
+
+def write_metadata(path: Path, info: dict) -> None:
+    """Write ``<path>/metadata.yaml`` atomically (temporary file, fsync, rename)."""
+    tmp = Path(path) / (METADATA + '.tmp')
+    with open(tmp, 'w', encoding='utf-8') as f:
+        f.write(_yaml_text({'rosbag2_bagfile_information': info}))
+        f.flush()
+        os.fsync(f.fileno())
+    tmp.replace(Path(path) / METADATA)
 
 
 class BagWriter:
@@ -97,31 +244,46 @@ class BagWriter:
         Seconds of message time per storage file (0: no limit).
     ros_distro : str | None
         ``ros_distro`` in the metadata (default ``$ROS_DISTRO`` or ``jazzy``).
+    flush_interval : float
+        MCAP only: close the chunk in progress and fsync the file at most this many seconds
+        (monotonic wall time) after its first message (0: chunks closed by size only, as
+        rosbags does). Checked on every write; call :meth:`flush_if_due` from a timer so that
+        a quiet topic is flushed too. A message is then on disk within ``flush_interval``
+        plus the timer's period after it was written.
     """
 
     def __init__(self, path: Path | str, storage: str = 'mcap', max_bag_size: int = 0,
-                 max_bag_duration: float = 0.0, ros_distro: str | None = None):
+                 max_bag_duration: float = 0.0, ros_distro: str | None = None,
+                 flush_interval: float = 0.0):
         self.path = Path(path)
         if storage not in STORAGES:
             raise BagError(f'{self.path}: unknown storage id {storage!r}; '
                            f'known: {", ".join(STORAGES)}')
         if max_bag_size < 0 or max_bag_duration < 0:
             raise BagError(f'{self.path}: split limits must be >= 0')
+        if not flush_interval >= 0:
+            raise BagError(f'{self.path}: flush_interval must be >= 0, got {flush_interval}')
         self.storage = storage
         self.max_bag_size = int(max_bag_size)
         self.max_bag_duration_ns = int(max_bag_duration * 1e9)
+        self.flush_interval = float(flush_interval)
         self.ros_distro = ros_distro or os.environ.get('ROS_DISTRO') or 'jazzy'
         self.typestore = jazzy_typestore()
         self.topics: dict[str, tuple[str, list, None]] = {}
         self.counts: Counter = Counter()
         self.custom_data: dict[str, str] = {}
         self.splits: list[_Split] = []
+        self.flushes = 0
         self._writer = None
         self._conns: dict = {}
         self._split_bytes = 0
         self._split_start: int | None = None
         self._split_end = 0
         self._split_count = 0
+        self._pending_since: float | None = None    # monotonic time of the oldest unflushed
+        # The recorder writes from its executor and flushes from a timer; a lock keeps a
+        # flush from cutting into a write whatever executor runs them.
+        self._lock = threading.Lock()
         self.closed = False
 
     # ----------------------------------------------------------------- life cycle
@@ -146,47 +308,64 @@ class BagWriter:
         return f'{self.path.name}_{k}'
 
     def _start_split(self) -> None:
-        from rosbags.rosbag2 import StoragePlugin, Writer
         stem = self._file_stem(len(self.splits))
-        plugin = StoragePlugin.MCAP if self.storage == 'mcap' else StoragePlugin.SQLITE3
-        # rosbags writes <dir>/<dir>.<ext>: a scratch directory per split, moved on close
-        self._writer = Writer(self.path / stem, version=VERSION, storage_plugin=plugin)
-        self._writer.open()
+        if self.storage == 'mcap':
+            self._writer = _McapFile(self.path / (stem + _SUFFIX['mcap']), self.typestore)
+            for key, value in self.custom_data.items():
+                self._writer.add_metadata(CUSTOM_DATA_RECORD, {key: value})
+        else:
+            from rosbags.rosbag2 import StoragePlugin, Writer
+            # rosbags writes <dir>/<dir>.<ext>: a scratch directory per split, moved on close
+            self._writer = Writer(self.path / stem, version=VERSION,
+                                  storage_plugin=StoragePlugin.SQLITE3)
+            self._writer.open()
         self._conns = {}
         for topic in self.topics:
             self._add_conn(topic)
+        if self.flush_interval and self.storage == 'mcap':
+            self._writer.flush()    # magic, header, schemas: a valid start on disk at once
         self._split_bytes = 0
         self._split_start = None
         self._split_end = 0
         self._split_count = 0
+        self._pending_since = None
 
     def _add_conn(self, topic: str) -> None:
         msgtype, qos, _ = self.topics[topic]
-        self._conns[topic] = self._writer.add_connection(
-            topic, msgtype, typestore=self.typestore,
-            offered_qos_profiles=[_to_qos(q) for q in qos])
+        if self.storage == 'mcap':
+            self._writer.add_connection(topic, msgtype, [_to_qos(q) for q in qos])
+            self._conns[topic] = topic
+        else:
+            self._conns[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=self.typestore,
+                offered_qos_profiles=[_to_qos(q) for q in qos])
 
     def _finish_split(self) -> None:
         w, self._writer = self._writer, None
         if w is None:
             return
-        w.close()
         stem = self._file_stem(len(self.splits))
-        scratch = self.path / stem
         name = stem + _SUFFIX[self.storage]
-        (scratch / name).replace(self.path / name)
-        shutil.rmtree(scratch)
         start = self._split_start if self._split_start is not None else 0
-        self.splits.append(_Split(name, start, max(self._split_end, start), self._split_count))
+        split = _Split(name, start, max(self._split_end, start), self._split_count)
+        if self.storage == 'mcap':
+            w.close(_yaml_text(self._metadata_info(self.splits + [split])).strip())
+        else:
+            w.close()
+            scratch = self.path / stem
+            (scratch / name).replace(self.path / name)
+            shutil.rmtree(scratch)
+        self.splits.append(split)
         self._write_metadata()
 
     def close(self) -> None:
         """Finish the storage file and write ``metadata.yaml`` (idempotent)."""
-        if self.closed or self._writer is None:
+        with self._lock:
+            if self.closed or self._writer is None:
+                self.closed = True
+                return
+            self._finish_split()
             self.closed = True
-            return
-        self._finish_split()
-        self.closed = True
 
     # ----------------------------------------------------------------- writing
     def add_topic(self, topic: str, msgtype: str, qos: list[dict] | None = None,
@@ -209,73 +388,100 @@ class BagWriter:
             except Exception as exc:    # rosbags parse errors of the definition
                 raise BagError(f'{self.path}: definition of {msgtype} for {topic}: {exc}') \
                     from exc
-        self.topics[topic] = (msgtype, list(qos or []), None)
-        if self._writer is not None:
-            self._add_conn(topic)
+        with self._lock:
+            self.topics[topic] = (msgtype, list(qos or []), None)
+            if self._writer is not None:
+                self._add_conn(topic)
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
         """Append one serialized message at bag time ``t_ns`` (ns); rolls the file over
-        when the size or duration limit is reached."""
-        if self._writer is None:
-            raise BagError(f'{self.path}: bag is not open')
-        if topic not in self.topics:
-            raise BagError(f'{self.path}: topic {topic} was not added')
-        if self._split_count and (
-                (self.max_bag_size and self._split_bytes + len(data) > self.max_bag_size) or
-                (self.max_bag_duration_ns and
-                 t_ns - self._split_start >= self.max_bag_duration_ns)):
-            self._finish_split()
-            self._start_split()
-        self._writer.write(self._conns[topic], t_ns, data)
-        self.counts[topic] += 1
-        self._split_bytes += len(data)
-        self._split_count += 1
-        self._split_start = t_ns if self._split_start is None else min(self._split_start, t_ns)
-        self._split_end = max(self._split_end, t_ns)
+        when the size or duration limit is reached, flushes when ``flush_interval`` is due."""
+        with self._lock:
+            if self._writer is None:
+                raise BagError(f'{self.path}: bag is not open')
+            if topic not in self.topics:
+                raise BagError(f'{self.path}: topic {topic} was not added')
+            if self._split_count and (
+                    (self.max_bag_size and self._split_bytes + len(data) > self.max_bag_size) or
+                    (self.max_bag_duration_ns and
+                     t_ns - self._split_start >= self.max_bag_duration_ns)):
+                self._finish_split()
+                self._start_split()
+            self._writer.write(self._conns[topic], t_ns, data)
+            self.counts[topic] += 1
+            self._split_bytes += len(data)
+            self._split_count += 1
+            self._split_start = t_ns if self._split_start is None \
+                else min(self._split_start, t_ns)
+            self._split_end = max(self._split_end, t_ns)
+            if self.flush_interval and self.storage == 'mcap':
+                now = _now()
+                if self._pending_since is None:
+                    self._pending_since = now
+                elif now - self._pending_since >= self.flush_interval:
+                    self._flush()
+
+    def _flush(self) -> None:
+        self._writer.flush()
+        self._pending_since = None
+        self.flushes += 1
+
+    def flush(self) -> None:
+        """Write out the MCAP chunk in progress now and fsync (no-op for sqlite3)."""
+        with self._lock:
+            if self._writer is not None and self.storage == 'mcap' and \
+                    self._pending_since is not None:
+                self._flush()
+
+    def flush_if_due(self) -> bool:
+        """Flush when the oldest unflushed message is ``flush_interval`` old; True if so."""
+        with self._lock:
+            if self._writer is None or self._pending_since is None or \
+                    _now() - self._pending_since < self.flush_interval:
+                return False
+            self._flush()
+            return True
 
     def set_custom_data(self, key: str, value: str) -> None:
-        """A string entry of the metadata's ``custom_data``."""
-        self.custom_data[str(key)] = str(value)
+        """A string entry of the metadata's ``custom_data`` (also stored in the MCAP file at
+        once, so that :func:`recover_bag` finds it in a bag that was never closed)."""
+        with self._lock:
+            self.custom_data[str(key)] = str(value)
+            if self._writer is not None and self.storage == 'mcap':
+                self._writer.add_metadata(CUSTOM_DATA_RECORD, {str(key): str(value)})
 
     # ----------------------------------------------------------------- metadata
-    def _write_metadata(self) -> None:
+    def _metadata_info(self, splits: list) -> dict:
         from rosbags.rosbag2.metadata import dump_qos_v9
-        from ruamel.yaml import YAML
-        done = [s for s in self.splits if s.count]
-        start = min((s.start for s in done), default=0)
-        end = max((s.end for s in done), default=0)
-        info = {
-            'version': VERSION,
-            'storage_identifier': self.storage,
-            'duration': {'nanoseconds': max(0, end - start)},
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'message_count': sum(s.count for s in self.splits),
-            'topics_with_message_count': [
-                {'topic_metadata': {
-                    'name': topic, 'type': msgtype, 'serialization_format': 'cdr',
-                    'offered_qos_profiles': dump_qos_v9([_to_qos(q) for q in qos]),
-                    'type_description_hash': self.typestore.hash_rihs01(msgtype)},
-                 'message_count': self.counts[topic]}
-                for topic, (msgtype, qos, _) in self.topics.items()],
-            'compression_format': '',
-            'compression_mode': '',
-            'relative_file_paths': [s.path for s in self.splits],
-            'files': [{'path': s.path,
-                       'starting_time': {'nanoseconds_since_epoch': s.start},
-                       'duration': {'nanoseconds': s.end - s.start},
-                       'message_count': s.count} for s in self.splits],
-            'custom_data': dict(self.custom_data),
-            'ros_distro': self.ros_distro,
-        }
-        yaml = YAML(typ='safe')
-        yaml.default_flow_style = False
-        tmp = self.path / (METADATA + '.tmp')
-        with open(tmp, 'w', encoding='utf-8') as f:
-            yaml.dump({'rosbag2_bagfile_information': info}, f)
-        tmp.replace(self.path / METADATA)
+        topics = [TopicInfo(topic, msgtype, dump_qos_v9([_to_qos(q) for q in qos]),
+                            self.typestore.hash_rihs01(msgtype), self.counts[topic])
+                  for topic, (msgtype, qos, _) in self.topics.items()]
+        return metadata_info(self.storage, splits, topics, self.custom_data, self.ros_distro)
+
+    def _write_metadata(self) -> None:
+        write_metadata(self.path, self._metadata_info(self.splits))
 
 
 # --------------------------------------------------------------------------- reading
+def check_bag_metadata(meta_path: Path | str) -> dict:
+    """The ``rosbag2_bagfile_information`` of a ``metadata.yaml``; :class:`BagError` naming
+    the file when it is unreadable or has an unknown storage id."""
+    from ruamel.yaml import YAML
+    meta_path = Path(meta_path)
+    try:
+        info = YAML(typ='safe').load(meta_path.read_text(encoding='utf-8'))
+        info = info['rosbag2_bagfile_information']
+        storage = info['storage_identifier']
+        info['relative_file_paths']
+    except Exception as exc:    # YAML errors, missing keys, wrong structure
+        raise BagError(f'{meta_path}: unreadable metadata ({type(exc).__name__}: {exc})') \
+            from exc
+    if storage not in STORAGES:
+        raise BagError(f'{meta_path}: unknown storage id {storage!r}; known: '
+                       f'{", ".join(STORAGES)}')
+    return info
+
+
 def check_bag(path: Path | str) -> dict:
     """Check that ``path`` is a readable bag directory; return its metadata dict.
 
@@ -292,21 +498,12 @@ def check_bag(path: Path | str) -> dict:
         raise BagError(f'{path}: a bag is a directory with {METADATA}')
     meta_path = path / METADATA
     if not meta_path.exists():
+        hint = (f'; if the recorder was killed, run: bag_recover {path}'
+                if list(path.glob('*.mcap')) else '')
         raise BagError(f'{meta_path}: missing; {path} is not a finished rosbag2 bag '
-                       f'(recorder killed hard, or not a bag)')
-    from ruamel.yaml import YAML
-    try:
-        info = YAML(typ='safe').load(meta_path.read_text(encoding='utf-8'))
-        info = info['rosbag2_bagfile_information']
-        storage = info['storage_identifier']
-        files = info['relative_file_paths']
-    except Exception as exc:    # YAML errors, missing keys, wrong structure
-        raise BagError(f'{meta_path}: unreadable metadata ({type(exc).__name__}: {exc})') \
-            from exc
-    if storage not in STORAGES:
-        raise BagError(f'{meta_path}: unknown storage id {storage!r}; known: '
-                       f'{", ".join(STORAGES)}')
-    for f in files:
+                       f'(recorder killed hard, or not a bag){hint}')
+    info = check_bag_metadata(meta_path)
+    for f in info['relative_file_paths']:
         if not (path / Path(f).name).exists():
             raise BagError(f'{path / Path(f).name}: storage file listed in {meta_path} '
                            f'is missing')
@@ -410,3 +607,215 @@ class BagReader:
                 self.errors.setdefault(topic, f'{type(exc).__name__}: {exc}')
                 continue
             yield topic, t, msg
+
+
+# --------------------------------------------------------------------------- recovery
+@dataclass
+class FileRecovery:
+    """What :func:`recover_bag` found in one MCAP file."""
+
+    path: str
+    messages: int
+    start: int
+    end: int
+    complete: bool              # summary and footer were there: the file was left alone
+    dropped_bytes: int = 0      # after the last complete record: a torn chunk or garbage
+    error: str = ''             # why the scan stopped before the footer
+
+
+@dataclass
+class Recovery:
+    """The result of :func:`recover_bag`."""
+
+    path: Path
+    files: list[FileRecovery]
+    counts: dict[str, int]
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def messages(self) -> int:
+        """Messages in the recovered bag."""
+        return sum(self.counts.values())
+
+
+def _split_index(path: Path) -> tuple:
+    m = re.search(r'_(\d+)$', path.stem)
+    return (int(m.group(1)) if m else -1, path.name)
+
+
+class _Scan:
+    """Records of one MCAP file in file order, up to its footer or its first bad record."""
+
+    def __init__(self):
+        self.schemas: dict[int, Any] = {}
+        self.channels: dict[int, Any] = {}
+        self.counts: Counter = Counter()       # per channel id
+        self.start: int | None = None
+        self.end = 0
+        self.custom_data: dict[str, str] = {}
+        self.complete = False
+        self.good_end = 0
+        self.error = ''
+
+
+def _scan_mcap(path: Path, sink=None) -> _Scan:
+    """Read ``path`` record by record (chunks checked against their CRC); hand schemas,
+    channels, messages and metadata to ``sink`` (an mcap Writer, ids mapped) when given.
+
+    Stops quietly at the first record that is truncated or corrupt: that is where a killed
+    writer left off. ``good_end`` is the offset after the last complete record.
+    """
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
+    scan = _Scan()
+    schema_ids: dict[int, int] = {}
+    channel_ids: dict[int, int] = {}
+
+    def take(rec) -> None:
+        if isinstance(rec, Schema):
+            if rec.id not in scan.schemas:
+                scan.schemas[rec.id] = rec
+                if sink is not None:
+                    schema_ids[rec.id] = sink.register_schema(rec.name, rec.encoding, rec.data)
+        elif isinstance(rec, Channel):
+            if rec.id not in scan.channels:
+                scan.channels[rec.id] = rec
+                if sink is not None:
+                    channel_ids[rec.id] = sink.register_channel(
+                        rec.topic, rec.message_encoding, schema_ids.get(rec.schema_id, 0),
+                        dict(rec.metadata))
+        elif isinstance(rec, Message):
+            if rec.channel_id not in scan.channels:
+                raise ValueError(f'message on unknown channel {rec.channel_id}')
+            scan.counts[rec.channel_id] += 1
+            scan.start = rec.log_time if scan.start is None else min(scan.start, rec.log_time)
+            scan.end = max(scan.end, rec.log_time)
+            if sink is not None:
+                sink.add_message(channel_ids[rec.channel_id], log_time=rec.log_time,
+                                 data=rec.data, publish_time=rec.publish_time,
+                                 sequence=rec.sequence)
+        elif isinstance(rec, Metadata):
+            if rec.name == CUSTOM_DATA_RECORD:
+                scan.custom_data.update(rec.metadata)
+            if sink is not None and rec.name != 'rosbag2':
+                sink.add_metadata(rec.name, dict(rec.metadata))
+
+    footer = False
+    with open(path, 'rb') as f:
+        reader = StreamReader(f, emit_chunks=True, validate_crcs=True)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Chunk):
+                    inner = breakup_chunk(rec, validate_crc=True)   # whole chunk or nothing
+                    for r in inner:
+                        take(r)
+                else:
+                    take(rec)
+                scan.good_end = f.tell()
+                footer = footer or isinstance(rec, Footer)
+        except (McapError, ValueError, struct.error, EOFError, KeyError) as exc:
+            scan.error = f'{type(exc).__name__}: {exc}'.rstrip(': ')
+    scan.complete = footer and not scan.error
+    return scan
+
+
+def _topic_qos(channel) -> list:
+    from ruamel.yaml import YAML
+    text = channel.metadata.get('offered_qos_profiles', '')
+    try:
+        qos = YAML(typ='safe').load(text) if text else []
+    except Exception:      # a profile string this reader does not understand: keep none
+        return []
+    return qos if isinstance(qos, list) else []
+
+
+def _type_hash(typestore, msgtype: str, schema) -> str:
+    if msgtype not in typestore.fielddefs and schema is not None and \
+            schema.encoding == 'ros2msg':
+        from rosbags.typesys import get_types_from_msg
+        try:
+            typestore.register(get_types_from_msg(schema.data.decode(), msgtype))
+        except Exception:   # a definition rosbags cannot parse: no hash, still readable
+            return ''
+    try:
+        return typestore.hash_rihs01(msgtype)
+    except Exception:       # type still unknown
+        return ''
+
+
+def recover_bag(path: Path | str, keep_original: bool = False) -> Recovery:
+    """Make an unfinished MCAP bag readable, like rosbag2's ``reindex``.
+
+    Every ``*.mcap`` file of the bag directory (in split order) is scanned record by record.
+    A file without its summary and footer (the writer was killed) is rewritten from its
+    complete chunks, messages byte for byte with their times (``keep_original``: the
+    original is kept as ``<file>.unfinished``); the torn or unflushed tail is dropped and
+    counted. ``metadata.yaml`` is then rebuilt from the files: message counts, topics with
+    type, QoS and type hash, start and duration per file and for the bag, ``custom_data``
+    from the old metadata and the files. Idempotent: a finished bag gets the same metadata.
+
+    Raises
+    ------
+    BagError
+        Not a directory, no MCAP file (a sqlite3 bag is refused with the reason), a
+        rewritten file that does not read back.
+    """
+    from mcap.writer import CompressionType, Writer
+    path = Path(path)
+    if not path.is_dir():
+        raise BagError(f'{path}: no such bag directory')
+    files = sorted(path.glob('*.mcap'), key=_split_index)
+    if not files:
+        if list(path.glob('*.db3')) or list(path.glob('*/*.db3')):
+            raise BagError(f'{path}: a sqlite3 bag; only MCAP bags can be recovered '
+                           f'(sqlite3 commits its messages only when the bag is closed)')
+        raise BagError(f'{path}: no MCAP storage files (*.mcap) to recover')
+    old: dict = {}
+    if (path / METADATA).exists():
+        try:
+            old = check_bag_metadata(path / METADATA)
+        except BagError:
+            old = {}
+    typestore = jazzy_typestore()
+    custom = dict(old.get('custom_data') or {})
+    report: list[FileRecovery] = []
+    splits: list[_Split] = []
+    topics: dict[str, TopicInfo] = {}
+    for fpath in files:
+        size = fpath.stat().st_size
+        scan = _scan_mcap(fpath)
+        if not scan.complete:
+            tmp = fpath.with_name(fpath.name + '.recovering')
+            with open(tmp, 'wb') as out:
+                w = Writer(out, chunk_size=CHUNK_SIZE, compression=CompressionType.NONE)
+                w.start(profile='ros2', library='marine_gnc.bags (recovered)')
+                _scan_mcap(fpath, sink=w)
+                w.finish()
+                out.flush()
+                os.fsync(out.fileno())
+            check = _scan_mcap(tmp)
+            if not check.complete or sum(check.counts.values()) != sum(scan.counts.values()):
+                raise BagError(f'{tmp}: the rewritten file does not read back '
+                               f'({check.error or "message counts differ"}); '
+                               f'{fpath} left as it was')
+            if keep_original:
+                shutil.copy2(fpath, fpath.with_name(fpath.name + '.unfinished'))
+            tmp.replace(fpath)
+        custom.update(scan.custom_data)
+        n = sum(scan.counts.values())
+        start = scan.start if scan.start is not None else 0
+        report.append(FileRecovery(fpath.name, n, start, scan.end, scan.complete,
+                                   0 if scan.complete else size - scan.good_end, scan.error))
+        splits.append(_Split(fpath.name, start, max(scan.end, start), n))
+        for cid, ch in scan.channels.items():
+            schema = scan.schemas.get(ch.schema_id)
+            msgtype = schema.name if schema is not None else ''
+            if ch.topic not in topics:
+                topics[ch.topic] = TopicInfo(ch.topic, msgtype, _topic_qos(ch),
+                                             _type_hash(typestore, msgtype, schema), 0)
+            topics[ch.topic].count += scan.counts.get(cid, 0)
+    distro = old.get('ros_distro') or os.environ.get('ROS_DISTRO') or 'jazzy'
+    info = metadata_info('mcap', splits, list(topics.values()), custom, distro)
+    write_metadata(path, info)
+    return Recovery(path, report, {t: i.count for t, i in topics.items()}, info)

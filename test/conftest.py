@@ -60,6 +60,7 @@ SLOW_TESTS = (
     'test_core_models.py::test_damping_dissipates',
     'test_dp_control.py::test_bias_feedforward_pd', 'test_dp_control.py::test_saturated_step',
     'test_los.py::test_container_ship_route',
+    'test_bag_recover.py::test_recorder_sigkilled_mid_run_loses_at_most_one_second',
 )
 
 

@@ -27,10 +27,14 @@ PYVER = f'python{sys.version_info.major}.{sys.version_info.minor}'
 # is a node that must start with no arguments. A node needing arguments goes into NODE_ARGS.
 CLI_TOOLS = {'scenario': ['--help'], 'setpoint': ['--help'], 'analyze': ['--help'],
              'campaign': ['--help'], 'capability': ['--help'],
-             'capability_l3': ['--help']}
+             'capability_l3': ['--help'], 'bag_recover': ['--help']}
 # without an output the recorder would write bag_<time> into the working directory
 NODE_ARGS: dict = {'bag_recorder': ['--ros-args', '-p', 'output:=' + os.path.join(
-    tempfile.gettempdir(), f'marine_gnc_pkg_bag_{os.getpid()}')]}
+    tempfile.gettempdir(), f'marine_gnc_pkg_bag_{os.getpid()}')],
+    # without a bag the player exits 2 (test_analyze_player.py); looping it stays up
+    'bag_player': ['--ros-args', '-p', 'bag:=' + os.path.join(
+        os.path.dirname(os.path.abspath(__file__)), 'data', 'golden', 'dp_demo_pid_bag'),
+        '-p', 'loop:=true']}
 
 BUILD_TIMEOUT = 300.0   # s, colcon build (generous: a loaded 2-core machine)
 GRAPH_TIMEOUT = 30.0    # s, all nodes started at once must be on the graph within this

@@ -18,7 +18,9 @@ Paced playback (``pace_topic``, ``pace_echo``)
     ``rate`` are then ignored (as fast as the node answers, at most ``pace_timeout`` s per
     message; misses are counted).
 ``/diagnostics`` at 1 Hz: messages played, loops, pace misses, topics not played.
-With ``exit_when_done`` the process exits (code 0) at the end of the bag.
+The process exits (code 0) at the end of the bag, unless ``loop`` is true or
+``exit_when_done`` is false (to keep serving latched topics). Without ``bag`` it exits with
+code 2 and one line saying so.
 """
 
 from __future__ import annotations
@@ -68,10 +70,14 @@ def _norm(topic: str) -> str:
 class BagPlayer(c.GncNode):
     """The player node; see the module docstring."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, on_done=None, require_bag: bool = False, **kwargs):
+        """``on_done``: called at the end of playback when ``exit_when_done`` and not
+        ``loop`` (the executable passes a stop request, an in-process player none);
+        ``require_bag``: refuse an empty ``bag`` (the executable) instead of idling."""
         super().__init__('bag_player', **kwargs)
+        self.on_done = on_done
         d = self.declare
-        d('bag', '', 'bag directory to play (empty: the node idles and says so)',
+        d('bag', '', 'bag directory to play (needed: the process exits 2 without it)',
           read_only=True)
         d('rate', 1.0, 'playback speed factor', lo=1e-3, hi=1e4)
         d('publish_clock', False, 'publish /clock from the bag time', read_only=True)
@@ -90,7 +96,8 @@ class BagPlayer(c.GncNode):
         d('start_delay', 0.0, 'wait this long (s) after that, so that the subscribers have '
           'matched the publishers too (best-effort messages sent before are lost)',
           lo=0.0, hi=600.0, read_only=True)
-        d('exit_when_done', False, 'stop the process at the end of the bag', read_only=True)
+        d('exit_when_done', True, 'end the process at the end of the bag (never with loop)',
+          read_only=True)
         self.pace_topic = self.p('pace_topic')
         if self.pace_topic and not self.p('pace_echo'):
             raise ConfigError('<parameters>', 'pace_echo', 'needed with pace_topic')
@@ -108,6 +115,9 @@ class BagPlayer(c.GncNode):
         self.thread = None
         self.reader = None
         if not self.p('bag'):
+            if require_bag:
+                raise ConfigError('<parameters>', 'bag', 'not set: no bag to play; give its '
+                                  'directory, e.g. --ros-args -p bag:=runs/dp_demo/bag')
             self.get_logger().error('no bag to play: set the parameter bag')
             self.ready()
             return
@@ -193,8 +203,9 @@ class BagPlayer(c.GncNode):
             self.get_logger().error(f'playback stopped: {exc}')
         finally:
             self.done.set()
-            if self.p('exit_when_done'):
-                c.STOP.set()
+            if self.on_done is not None and self.p('exit_when_done') and \
+                    not self.p('loop') and not self._stop.is_set():
+                self.on_done()
 
     def _play(self) -> None:
         self._wait_subscribers()
@@ -256,7 +267,7 @@ class BagPlayer(c.GncNode):
 
 def main(args=None) -> int:
     """Entry point of ``bag_player``."""
-    return c.run(lambda: BagPlayer(), args)
+    return c.run(lambda: BagPlayer(on_done=c.STOP.set, require_bag=True), args)
 
 
 if __name__ == '__main__':

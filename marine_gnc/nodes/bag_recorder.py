@@ -15,6 +15,14 @@ Writes
     seconds (0: never). Bag time is the node clock at reception (``use_sim_time`` honoured),
     or the header stamp with ``stamp: header``. ``metadata.yaml`` is written when a file is
     finished and when the node is destroyed: SIGINT or SIGTERM close the bag cleanly.
+Crash safety (MCAP)
+    The MCAP chunk in progress is closed, written and fsynced at most ``flush_interval``
+    seconds of wall time after its first message (checked on every message and by a
+    steady-clock timer every ``flush_interval`` / 5, so a quiet topic and a paused
+    ``/clock`` are flushed too): a recorder killed with SIGKILL, or a power cut, loses at
+    most the last 1.2 ``flush_interval`` of messages (0.6 s by default). ``bag_recover DIR``
+    then makes the bag readable (rebuilds ``metadata.yaml``, like ``ros2 bag reindex``).
+    sqlite3 bags commit only when closed: they have no such bound.
 Publishes
     ``/diagnostics`` at 1 Hz: topics recorded, messages written, topics that could not be
     recorded (type not installed) with the reason.
@@ -28,6 +36,7 @@ from pathlib import Path
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from marine_gnc.bags import STORAGES, BagError, BagWriter, header_stamp_ns, qos_profile_dict
@@ -80,12 +89,16 @@ class BagRecorder(c.GncNode):
           choices=('receive', 'header'), read_only=True)
         d('queue_depth', 1000, 'subscription queue depth', lo=1, hi=100000, read_only=True)
         d('discovery_period', 1.0, 'look for new topics this often (s)', lo=0.05, hi=3600.0)
+        d('flush_interval', 0.5, 'MCAP: write out and fsync the chunk in progress at most this '
+          'long (s, wall time) after its first message; a SIGKILL loses at most 1.2 times '
+          'this', lo=0.05, hi=60.0, read_only=True)
         self.wanted = [self.resolve_topic_name(t) for t in self.p('topics') if t]
         out = self.p('output') or time.strftime('bag_%Y_%m_%d-%H_%M_%S', time.gmtime())
         try:
             self.bag = BagWriter(Path(out), storage=self.p('storage'),
                                  max_bag_size=self.p('max_bag_size'),
-                                 max_bag_duration=self.p('max_bag_duration')).open()
+                                 max_bag_duration=self.p('max_bag_duration'),
+                                 flush_interval=self.p('flush_interval')).open()
         except BagError as exc:
             raise ConfigError('<parameters>', 'output', str(exc)) from exc
         self.subs: dict = {}
@@ -94,6 +107,10 @@ class BagRecorder(c.GncNode):
         self.header_stamp = self.p('stamp') == 'header'
         self.discover()
         self.timer = self.create_timer(self.p('discovery_period'), self.discover)
+        # steady clock: with use_sim_time a node timer stops with /clock, the flush must not
+        self.flush_timer = self.create_timer(self.p('flush_interval') / 5.0,
+                                             self.bag.flush_if_due,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'recording to {out} ({self.p("storage")}): '
                                f'{self.wanted or "every topic of " + self.get_namespace()}')
         self.ready()
@@ -158,7 +175,7 @@ class BagRecorder(c.GncNode):
 
     def diagnostic_status(self):
         values = {'topics': len(self.subs), 'messages': sum(self.bag.counts.values()),
-                  'files': len(self.bag.splits) + 1}
+                  'files': len(self.bag.splits) + 1, 'flushes': self.bag.flushes}
         values.update({f'failed {t}': r for t, r in self.failed.items()})
         if self.failed:
             return DiagnosticStatus.WARN, f'{len(self.failed)} topic(s) not recorded', values

@@ -7,7 +7,10 @@ computes its summary with :func:`summarize` from the bag it has just written, an
 What a run needs beyond its messages (duration, pass criteria, setpoint timeline, wave
 period, GNSS dropout, datum, vessel) is a :class:`RunInfo`, which the runner stores as JSON
 in the bag's ``custom_data`` (key :data:`RUN_INFO_KEY`). A bag without it (recorded with
-``bag_recorder``) is analysed with defaults: the whole bag, setpoints from ``dp/setpoint``.
+``bag_recorder``) is analysed with defaults: no pass criteria (figures only, see
+:func:`has_criteria`), setpoints from ``dp/setpoint`` (or given explicitly; a missing one
+is reported by :func:`setpoint_warnings`), the last 200 s of the bag as window, never
+starting before the bag's first message (:func:`clip_window`).
 """
 
 from __future__ import annotations
@@ -41,6 +44,10 @@ AUTOPILOT_HEADING = 'autopilot/heading'
 
 #: Default local datum (Trondheimsfjorden, radians), as marine_gnc.nodes.common.
 DEFAULT_DATUM = (math.radians(63.4400), math.radians(10.4000))
+#: Keys of a run's ``criteria`` that configure the evaluation rather than judge it.
+CRITERIA_SETTINGS = ('window', 'observer_start', 'reconverge_time')
+#: Length of the default evaluation window of a bag without run info (s), as the runner's.
+DEFAULT_WINDOW = 200.0
 
 
 @dataclass
@@ -108,6 +115,10 @@ class BagRun:
     corrupt: dict
     topics: dict
     series: dict = field(default_factory=dict)   # topic -> (t array, values array)
+    #: stamp (s) of the first message used (the bag's start in the figures' time)
+    t_first: float = math.nan
+    #: the bag had the run info of a scenario (False: recorded by hand, defaults used)
+    from_run_info: bool = True
 
 
 def run_info(reader: BagReader, **overrides) -> RunInfo:
@@ -139,12 +150,69 @@ RUN_TOPICS += ['/' + w for w in RUN_TOPICS]
 
 
 def read_run(path: Path | str, **overrides) -> BagRun:
-    """Read a bag into a :class:`BagRun` (messages stamped after ``duration`` dropped)."""
+    """Read a bag into a :class:`BagRun` (messages stamped after ``duration`` dropped).
+
+    A bag without run info gets the window of the last :data:`DEFAULT_WINDOW` s of the bag,
+    starting no earlier than its first message."""
     with BagReader(path) as reader:
+        had_info = bool(reader.custom_data.get(RUN_INFO_KEY))
         info = run_info(reader, **overrides)
         run = run_from_messages(info, reader.messages(RUN_TOPICS))
         run.corrupt, run.topics = dict(reader.corrupt), reader.topics()
-        return run
+    run.from_run_info = had_info
+    if not had_info and 'window' not in info.criteria and math.isfinite(run.t_first):
+        info.criteria['window'] = [max(run.t_first, info.duration - DEFAULT_WINDOW),
+                                   info.duration]
+    return run
+
+
+def has_criteria(info: RunInfo) -> bool:
+    """True when the run has pass criteria (not only evaluation settings such as the
+    window): a scenario's run. A bag recorded by hand has none, and its analysis gives
+    figures without a verdict."""
+    return any(k not in CRITERIA_SETTINGS for k in info.criteria)
+
+
+def clip_window(run: BagRun) -> str | None:
+    """Move the evaluation window's start to the bag's first message when it lies before
+    it (a default window of a short run, or a window given by hand); the note saying so,
+    or None. The figures do not change (no sample lies before the bag); the window
+    reported then says which samples they are over."""
+    win = run.info.criteria.get('window')
+    if win is None or not math.isfinite(run.t_first) or win[0] >= run.t_first:
+        return None
+    run.info.criteria['window'] = [run.t_first, max(run.t_first, float(win[1]))]
+    return (f'window start {win[0]:.3f} s is before the bag\'s first message at '
+            f'{run.t_first:.3f} s: window moved to {run.t_first:.3f}-'
+            f'{run.info.criteria["window"][1]:.3f} s')
+
+
+def setpoint_warnings(run: BagRun) -> list[str]:
+    """Why the DP error figures of a run may be measured against the wrong setpoint.
+
+    Without any setpoint (none on ``dp/setpoint`` in the bag, e.g. one published with
+    ``--once`` before the recorder had discovered the topic, and none given) the errors
+    are against the origin (0, 0, 0), as :func:`marine_gnc.runs.scenario.evaluate` takes
+    it; likewise before the first setpoint when that comes after the window's start."""
+    if not run.rec.gt_t:
+        return []
+    if not run.info.setpoints:
+        return [f'no DP setpoint: none on {DP_SETPOINT} in the bag and none given '
+                '(analyze --setpoint T N E PSI_DEG): the position and heading errors are '
+                'measured against (0, 0, 0)']
+    t0 = min(float(t) for t, _ in run.info.setpoints)
+    start = run.info.criteria.get('window', [min(run.rec.gt_t)])[0]
+    if t0 > max(start, min(run.rec.gt_t)):
+        return [f'no DP setpoint before t = {t0:.3f} s (window from {start:.3f} s): the '
+                'errors before it are measured against (0, 0, 0)']
+    return []
+
+
+def verdict(run: BagRun, summary: dict) -> str:
+    """PASS or FAIL of a run with criteria; for one without, that it has none."""
+    if not has_criteria(run.info):
+        return 'no pass criteria (figures only)'
+    return 'PASS' if summary.get('pass') else 'FAIL'
 
 
 def run_from_messages(info: RunInfo, messages) -> BagRun:
@@ -164,12 +232,14 @@ def run_from_messages(info: RunInfo, messages) -> BagRun:
     series: dict = {}
     gnss = []
     t_last = 0.0
+    t_first = math.inf
     for topic, t_ns, m in messages:
         topic = topic.lstrip('/')
         t = _stamp(m) if hasattr(m, 'header') else t_ns * 1e-9
         if t > info.duration + 1e-6:
             continue
         t_last = max(t_last, t)
+        t_first = min(t_first, t)
         counts[topic] = counts.get(topic, 0) + 1
         try:
             if topic == GT_ODOM:
@@ -236,7 +306,8 @@ def run_from_messages(info: RunInfo, messages) -> BagRun:
     for k, v in list(series.items()):
         if isinstance(v, tuple):
             series[k] = (np.asarray(v[0]), np.asarray(v[1]))
-    run = BagRun(info, rec, counts, {}, {}, series)
+    run = BagRun(info, rec, counts, {}, {}, series,
+                 t_first=t_first if math.isfinite(t_first) else math.nan)
     run.layout = layout
     return run
 
@@ -467,7 +538,7 @@ def write_report(run: BagRun, summary: dict, out: Path) -> list[Path]:
 def report_markdown(run: BagRun, s: dict, figures: list[str]) -> str:
     """The Markdown report of a run."""
     L = [f'# Run report: {run.info.name}', '', run.info.description, '',
-         f'Duration {run.info.duration:.1f} s; verdict **{"PASS" if s.get("pass") else "FAIL"}**',
+         f'Duration {run.info.duration:.1f} s; verdict **{verdict(run, s)}**',
          '', '## Messages', '', '| topic | type | in bag | used |', '|---|---|---|---|']
     for topic, (typ, n) in sorted(run.topics.items()):
         L.append(f'| {topic} | {typ} | {n} | {run.counts.get(topic.lstrip("/"), 0)} |')

@@ -1,0 +1,326 @@
+"""Issue 14, acceptance 3: a recorder killed hard loses at most the last second; bag_recover.
+
+The MCAP writer (:class:`marine_gnc.bags.BagWriter` with ``flush_interval``) closes and
+fsyncs its chunk at most ``flush_interval`` after the chunk's first message, so what a
+SIGKILL leaves on disk is every chunk flushed before it. A copy of the bag directory taken
+while the writer is still open is exactly that state (the unflushed chunk is in the
+process's memory only), which the unit tests use; the acceptance test kills a real
+``bag_recorder`` process.
+
+1. ``recover_bag`` on such a copy: the flushed messages read back with rosbags and with the
+   ``mcap`` reader, the unflushed ones are gone, metadata rebuilt (counts, types, QoS,
+   start, duration) equal to what the writer itself writes for a finished bag;
+2. a torn last chunk (cut mid-way) and a garbage tail are dropped, counted in bytes;
+3. the time bound, on a fake monotonic clock: flushed when the oldest unflushed message is
+   ``flush_interval`` old, by the next write or by ``flush_if_due``;
+4. splits and custom_data of a bag that was never closed; the ``bag_recover`` command's exit
+   codes;
+5. acceptance (across processes): ``bag_recorder`` SIGKILLed 10 s into a 30 s run of a
+   publisher process (odometry and IMU at 100 Hz, GNSS at 5 Hz, each stamped with its
+   publish time); after ``bag_recover`` every message published more than 1 s before the
+   kill is read back by rosbags and by the ``mcap`` reader; ``analyze`` and ``bag_player``
+   open the recovered bag.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from marine_gnc import bags
+from marine_gnc.bags import BagError, BagReader, BagWriter, qos_profile_dict, recover_bag
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+
+def _odom(sec: int, nsec: int = 0) -> bytes:
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+    m = Odometry()
+    m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+    m.header.frame_id = 'map_ned'
+    return serialize_message(m)
+
+
+def _imu(sec: int) -> bytes:
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import Imu
+    m = Imu()
+    m.header.stamp.sec = sec
+    return serialize_message(m)
+
+
+def _two_topic_writer(path: Path, **kw) -> BagWriter:
+    w = BagWriter(path, **kw).open()
+    w.add_topic('/state/odom', 'nav_msgs/msg/Odometry', [qos_profile_dict('reliable')])
+    w.add_topic('/imu/data', 'sensor_msgs/msg/Imu', [qos_profile_dict('best_effort')])
+    return w
+
+
+def _write(w: BagWriter, secs) -> None:
+    for s in secs:
+        w.write('/state/odom', s * 10**9, _odom(s))
+        w.write('/imu/data', s * 10**9, _imu(s))
+
+
+def _mcap_stamps(bag: Path) -> dict:
+    """{topic: [header stamp s]} read with the mcap library's reader and ROS 2 decoder."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    out: dict = {}
+    for f in sorted(bag.glob('*.mcap')):
+        with open(f, 'rb') as fh:
+            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+            for _, channel, message, msg in reader.iter_decoded_messages():
+                st = msg.header.stamp
+                out.setdefault(channel.topic, []).append(st.sec * 10**9 + st.nanosec)
+                assert message.log_time == message.publish_time
+    return out
+
+
+def _rosbags_stamps(bag: Path) -> dict:
+    out: dict = {}
+    with BagReader(bag) as r:
+        for topic, _, m in r.messages():
+            out.setdefault(topic, []).append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+        assert r.corrupt == {}
+    return out
+
+
+# ------------------------------------------------------------------ 1. flushed chunks
+def test_what_a_kill_leaves_is_recovered_up_to_the_last_flush(tmp_path):
+    w = _two_topic_writer(tmp_path / 'b', flush_interval=3600.0)
+    _write(w, range(1, 51))
+    w.flush()
+    _write(w, range(51, 61))            # in the chunk in progress: memory only
+    shutil.copytree(tmp_path / 'b', tmp_path / 'killed')
+    w.close()
+    killed = tmp_path / 'killed'
+    with pytest.raises(BagError, match=r'metadata\.yaml: missing.*bag_recover'):
+        BagReader(killed)
+    rec = recover_bag(killed)
+    print(f'\nrecovered {rec.counts} of 60 per topic written, 50 flushed; '
+          f'{rec.files[0].dropped_bytes} bytes dropped')
+    assert rec.counts == {'/state/odom': 50, '/imu/data': 50}
+    (f,) = rec.files
+    assert not f.complete and f.messages == 100
+    want = [s * 10**9 for s in range(1, 51)]
+    assert _rosbags_stamps(killed) == {'/state/odom': want, '/imu/data': want}
+    assert _mcap_stamps(killed) == {'/state/odom': want, '/imu/data': want}
+    info = bags.check_bag(killed)
+    assert info['message_count'] == 100
+    assert info['starting_time']['nanoseconds_since_epoch'] == 10**9
+    assert info['duration']['nanoseconds'] == 49 * 10**9
+    assert info['relative_file_paths'] == ['b_0.mcap']     # the copy keeps the names
+    # the finished bag, its metadata removed and rebuilt: exactly what the writer wrote
+    written = yaml.safe_load((tmp_path / 'b' / 'metadata.yaml').read_text())
+    (tmp_path / 'b' / 'metadata.yaml').unlink()
+    again = recover_bag(tmp_path / 'b')
+    assert again.files[0].complete and again.counts == {'/state/odom': 60, '/imu/data': 60}
+    assert yaml.safe_load((tmp_path / 'b' / 'metadata.yaml').read_text()) == written
+    qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles'][0]
+           ['reliability'] for t in info['topics_with_message_count']}
+    assert qos == {'/state/odom': 'reliable', '/imu/data': 'best_effort'}
+    # recovery of a recovered bag changes nothing
+    before = (killed / 'metadata.yaml').read_text()
+    assert recover_bag(killed).files[0].complete
+    assert (killed / 'metadata.yaml').read_text() == before
+
+
+# ------------------------------------------------------------------ 2. torn tails
+def test_torn_last_chunk_and_garbage_tail_are_dropped(tmp_path):
+    w = _two_topic_writer(tmp_path / 'b', flush_interval=3600.0)
+    _write(w, range(1, 31))
+    w.flush()
+    size1 = (tmp_path / 'b' / 'b_0.mcap').stat().st_size
+    _write(w, range(31, 61))
+    w.flush()
+    size2 = (tmp_path / 'b' / 'b_0.mcap').stat().st_size
+    for name, cut, tail in (('torn', (size1 + size2) // 2, b''),
+                            ('garbage', size2, os.urandom(5000))):
+        d = tmp_path / name
+        d.mkdir()
+        data = (tmp_path / 'b' / 'b_0.mcap').read_bytes()[:cut] + tail
+        (d / f'{name}_0.mcap').write_bytes(data)
+        rec = recover_bag(d, keep_original=True)
+        (f,) = rec.files
+        n = 30 if name == 'torn' else 60
+        print(f'\n{name}: {f.messages} messages kept, {f.dropped_bytes} bytes dropped '
+              f'({f.error})')
+        assert rec.counts == {'/state/odom': n, '/imu/data': n}
+        assert f.dropped_bytes == len(data) - (size1 if name == 'torn' else size2)
+        assert (d / f'{name}_0.mcap.unfinished').read_bytes() == data
+        assert _mcap_stamps(d)['/imu/data'] == [s * 10**9 for s in range(1, n + 1)]
+    w.close()
+
+
+# ------------------------------------------------------------------ 3. time bound
+def test_chunk_is_flushed_when_its_oldest_message_is_flush_interval_old(tmp_path, monkeypatch):
+    now = [0.0]
+    monkeypatch.setattr(bags, '_now', lambda: now[0])
+    w = _two_topic_writer(tmp_path / 'b', flush_interval=0.5)
+
+    def on_disk() -> int:
+        d = tmp_path / f'copy{now[0]}'
+        shutil.copytree(tmp_path / 'b', d)
+        return recover_bag(d).counts.get('/state/odom', 0)
+
+    for t, sec in ((0.0, 1), (0.3, 2), (0.49, 3)):
+        now[0] = t
+        w.write('/state/odom', sec * 10**9, _odom(sec))
+    assert w.flushes == 0 and on_disk() == 0
+    now[0] = 0.5                         # a write 0.5 s after the oldest: flushed with it
+    w.write('/state/odom', 4 * 10**9, _odom(4))
+    assert w.flushes == 1 and on_disk() == 4
+    now[0] = 0.7
+    w.write('/state/odom', 5 * 10**9, _odom(5))
+    now[0] = 1.19                        # the timer: not yet due ...
+    assert not w.flush_if_due() and on_disk() == 4
+    now[0] = 1.2                         # ... due (no message came to trigger it)
+    assert w.flush_if_due() and on_disk() == 5
+    assert not w.flush_if_due()          # nothing pending
+    w.close()
+    with pytest.raises(BagError, match='flush_interval must be >= 0'):
+        BagWriter(tmp_path / 'x', flush_interval=-1.0)
+
+
+# ------------------------------------------------------------------ 4. splits, CLI
+def test_splits_and_custom_data_of_a_bag_never_closed(tmp_path):
+    w = _two_topic_writer(tmp_path / 'b', max_bag_duration=10.0, flush_interval=3600.0)
+    w.set_custom_data('marine_gnc.test', 'kept')
+    _write(w, range(25))                # files b_0 (0-9), b_1 (10-19) finished, b_2 open
+    w.flush()
+    _write(w, range(25, 28))            # lost
+    shutil.copytree(tmp_path / 'b', tmp_path / 'k')
+    w.close()
+    meta_before = bags.check_bag(tmp_path / 'k')   # written at the last split
+    assert meta_before['message_count'] == 40
+    (tmp_path / 'k' / 'metadata.yaml').unlink()     # killed before the first split, say
+    rec = recover_bag(tmp_path / 'k')
+    assert [(f.path, f.messages, f.complete) for f in rec.files] == [
+        ('b_0.mcap', 20, True), ('b_1.mcap', 20, True), ('b_2.mcap', 10, False)]
+    info = bags.check_bag(tmp_path / 'k')
+    assert info['custom_data'] == {'marine_gnc.test': 'kept'}
+    assert [f['message_count'] for f in info['files']] == [20, 20, 10]
+    assert info['duration']['nanoseconds'] == 24 * 10**9
+    assert _rosbags_stamps(tmp_path / 'k')['/state/odom'] == [s * 10**9 for s in range(25)]
+
+
+def test_bag_recover_command(tmp_path, capsys):
+    from marine_gnc.nodes import bag_recover
+    w = _two_topic_writer(tmp_path / 'b', flush_interval=3600.0)
+    _write(w, range(1, 11))
+    w.flush()
+    shutil.copytree(tmp_path / 'b', tmp_path / 'k')
+    w.close()
+    assert bag_recover.main([str(tmp_path / 'k')]) == 0
+    out = capsys.readouterr().out
+    assert 'b_0.mcap: 20 messages' in out
+    assert 'unfinished, rewritten' in out and '/state/odom 10, /imu/data 10' in out
+    assert bag_recover.main([str(tmp_path / 'nothing')]) == 2
+    assert f'{tmp_path / "nothing"}: no such bag directory' in capsys.readouterr().err
+    w = BagWriter(tmp_path / 'sq', storage='sqlite3').open()
+    w.add_topic('/state/odom', 'nav_msgs/msg/Odometry')
+    w.write('/state/odom', 1, _odom(1))
+    w.close()
+    assert bag_recover.main([str(tmp_path / 'sq')]) == 2
+    assert 'only MCAP bags can be recovered' in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        bag_recover.main(['--help'])
+    assert exc.value.code == 0 and 'reindex' in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------ 5. acceptance
+def _published(log: Path) -> tuple[int, dict]:
+    start, out = None, {}
+    for line in log.read_text().splitlines():
+        key, value = line.split()
+        if key == 'start':
+            start = int(value)
+        elif key != 'end':
+            out.setdefault('/' + key, []).append(int(value))
+    return start, out
+
+
+def test_recorder_sigkilled_mid_run_loses_at_most_one_second(tmp_path, domain_id, capsys):
+    """bag_recorder (defaults: MCAP, flush_interval 0.5 s) and a publisher process; the
+    recorder is SIGKILLed 10 s into the publisher's 30 s run."""
+    from rosutil import start_node
+    from marine_gnc.nodes import analyze, bag_recover
+    bag = tmp_path / 'crash'
+    rec = start_node('bag_recorder', {'output': str(bag), 'discovery_period': 0.2}, tmp_path)
+    log = tmp_path / 'published.txt'
+    env = dict(os.environ)
+    env['PYTHONPATH'] = str(HERE.parent) + os.pathsep + env.get('PYTHONPATH', '')
+    with open(tmp_path / 'publisher.log', 'w') as plog:
+        pub = subprocess.Popen([sys.executable, str(HERE / 'rate_publisher.py'), str(log),
+                                '--rate', '100', '--gnss-rate', '5', '--duration', '30'],
+                               env=env, stdout=plog, stderr=subprocess.STDOUT,
+                               start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and not (log.exists() and log.read_text()):
+            assert pub.poll() is None, (tmp_path / 'publisher.log').read_text()
+            time.sleep(0.05)
+        t_start = int(log.read_text().split()[1])
+        time.sleep(max(0.0, (t_start + 10 * 10**9 - time.time_ns()) * 1e-9))
+        t_kill = time.time_ns()
+        os.killpg(rec.pid, signal.SIGKILL)
+        assert rec.wait(timeout=10) == -signal.SIGKILL
+        assert pub.wait(timeout=120) == 0, (tmp_path / 'publisher.log').read_text()
+    finally:
+        for p in (rec, pub):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+    _, sent = _published(log)
+    assert len(sent['/ground_truth/odom']) == 3001          # 30 s at 100 Hz, all published
+    assert not (bag / 'metadata.yaml').exists()             # killed before any split
+    assert bag_recover.main([str(bag)]) == 0
+    recovered = capsys.readouterr().out.strip()
+    got = _rosbags_stamps(bag)
+    got_mcap = _mcap_stamps(bag)
+    assert got == got_mcap
+    bound = t_kill - 10**9
+    lines = []
+    for topic, stamps in sorted(sent.items()):
+        before = [s for s in stamps if s <= bound]
+        in_bag = set(got.get(topic, []))
+        missing = [s for s in before if s not in in_bag]
+        newest = max(in_bag) if in_bag else 0
+        lines.append(f'{topic}: published {len(stamps)}, before kill '
+                     f'{sum(s <= t_kill for s in stamps)}, before kill - 1 s {len(before)}; '
+                     f'bag (rosbags = mcap) {len(in_bag)}, missing of those {len(missing)}, '
+                     f'newest {(t_kill - newest) * 1e-9:.3f} s before the kill')
+        assert in_bag and max(in_bag) <= t_kill, lines[-1]  # nothing from after the kill
+        assert newest >= bound, lines[-1]            # at most the last second lost
+        if topic == '/ground_truth/odom':
+            assert missing == [], lines[-1]          # reliable: every message
+        else:                                        # best effort: transport may drop some
+            assert len(missing) <= 0.01 * len(before), lines[-1]
+    with capsys.disabled():
+        print('\n' + recovered + '\nacceptance 3 (issue 14): SIGKILL 10 s into a 30 s run\n  '
+              + '\n  '.join(lines))
+    # the recovered bag opens in analyze (figures, no criteria: exit 0) ...
+    assert analyze.main([str(bag), '-o', str(tmp_path / 'an'), '--quiet']) == 0
+    s = json.loads((tmp_path / 'an' / 'summary.json').read_text())
+    assert s['pass'] is None and 'no DP setpoint' in capsys.readouterr().err
+    first = min(got['/ground_truth/odom']) * 1e-9
+    assert s['dp']['window'][0] >= first - 1e-6
+    # a vessel about (10 +- 0.5, 5) m measured against (0, 0, 0)
+    assert 10.5 < s['dp']['position_error_p95'] <= s['dp']['position_error_max'] < 11.7
+    # ... and in bag_player, which plays it all and exits by itself
+    player = start_node('bag_player', {'bag': str(bag), 'rate': 20.0}, tmp_path)
+    assert player.wait(timeout=60) == 0, player.log_path.read_text()
+    n = sum(len(v) for v in got.values())
+    assert f'played {n} messages' in player.log_path.read_text()
