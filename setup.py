@@ -26,15 +26,18 @@ EXECUTABLES = [
     'campaign',
     'capability',
     'capability_l3',
+    'visualization',
 ]
 
 
 def config_data_files(root: str = 'config') -> list:
-    """(share/marine_gnc/<dir>, [files]) for every directory under ``config/`` that holds YAML."""
+    """(share/marine_gnc/<dir>, [files]) for every directory under ``config/`` holding YAML,
+    RViz configs or Foxglove layouts."""
     out = []
     for dirpath, dirnames, _ in os.walk(root):
         dirnames.sort()
-        files = sorted(glob(os.path.join(dirpath, '*.yaml')))
+        files = sorted(f for ext in ('*.yaml', '*.rviz', '*.json')
+                       for f in glob(os.path.join(dirpath, ext)))
         if files:
             out.append((os.path.join('share', package_name, dirpath), files))
     return out

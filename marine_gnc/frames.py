@@ -268,3 +268,15 @@ def covariance6(cov3: np.ndarray | None) -> list[float]:
             for b, j in enumerate(DOF3):
                 C[i, j] = cov3[a, b]
     return [float(c) for c in C.ravel()]
+
+
+def ned_to_enu(points: Any) -> np.ndarray:
+    """World positions in NED as REP-103 ENU: (x, y, z)_enu = (E, N, -D) (shape kept).
+
+    For drawing in RViz's default ``map`` frame; the inverse of :func:`world_position` with
+    ``world_ned=False`` (the swap is its own inverse, the sign of z flips).
+    """
+    p = np.array(points, dtype=float)
+    out = p[..., [1, 0, 2]]
+    out[..., 2] = 0.0 - out[..., 2]     # 0.0 - z: a surface point stays +0.0, not -0.0
+    return out

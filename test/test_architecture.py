@@ -23,11 +23,12 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 PKG = REPO / 'marine_gnc'
 SHELLS = ('simulator', 'kalman_observer', 'passive_observer', 'dp_controller', 'allocation',
-          'autopilot', 'los_guidance', 'rrd_controller')
+          'autopilot', 'los_guidance', 'rrd_controller', 'visualization')
 #: marine_gnc modules a shell may import (prefixes)
 ALLOWED = ('marine_gnc.loops', 'marine_gnc.nodes.common', 'marine_gnc.frames',
            'marine_gnc.params', 'marine_gnc.config', 'marine_gnc.models.vessel',
-           'marine_gnc.models.craft', 'marine_gnc.kinematics', 'marine_gnc.nodes.kalman_observer')
+           'marine_gnc.models.craft', 'marine_gnc.kinematics', 'marine_gnc.nodes.kalman_observer',
+           'marine_gnc.viz')
 #: method calls that are algorithm steps (the loop makes them)
 STEPS = ('predict', 'update_position', 'update_heading', 'allocate', 'pinv', 'set_setpoint',
          'set_integral_tau', 'offer', 'release', 'feed', 'stale', 'check_stamp')

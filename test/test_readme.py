@@ -33,6 +33,7 @@ NODES = {
     'passive_observer': 'PassiveObserverNode',
     'bag_recorder': 'BagRecorder',
     'bag_player': 'BagPlayer',
+    'visualization': 'VisualizationNode',
 }
 
 

@@ -195,6 +195,9 @@ class _Structure:
     poly_b: np.ndarray
     fixed: list = field(default_factory=list)   # (actuator, local column)
     azi: list = field(default_factory=list)     # (actuator, local x column, local y column)
+    # the rows in whitened variables (divided by sqrt_h), built once: they do not change
+    A_eq_w: np.ndarray | None = None
+    poly_A_w: np.ndarray | None = None
 
 
 class ThrustAllocator:
@@ -356,6 +359,7 @@ class ThrustAllocator:
         poly_A = np.vstack(rows) if rows else np.zeros((0, m + 3))
         poly_b = np.full(poly_A.shape[0], self._poly_c)
         st = _Structure(cols, Bn, h, np.sqrt(h), A_eq, poly_A, poly_b, fixed, azi)
+        st.A_eq_w, st.poly_A_w = st.A_eq / st.sqrt_h, st.poly_A / st.sqrt_h
         self._cache[key] = st
         return st
 
@@ -379,7 +383,7 @@ class ThrustAllocator:
         prev = None
         lb = -np.ones(m)
         ub = np.ones(m)
-        rows = [st.poly_A]
+        rows = [st.poly_A_w]
         rhs = [st.poly_b]
         if previous is not None:
             if dt is None or not (math.isfinite(dt) and dt > 0):
@@ -393,14 +397,14 @@ class ThrustAllocator:
             for i, jx, jy in st.azi:
                 t = self.layout.thrusters[i]
                 r, s_rows = self._azimuth_rows(t, T[i], a[i], dt, jx, jy, m + 3, lb, ub)
-                rows.append(r)
+                rows.append(r / st.sqrt_h)
                 rhs.append(s_rows)
         # Whitened variables y = sqrt(h) x give the solvers an identity Hessian: with h
         # spanning 1..1e8 (thrust vs slack), quadprog returned suboptimal points otherwise.
         w = st.sqrt_h
-        A_in = np.vstack(rows) / w
+        A_in = np.vstack(rows) if len(rows) > 1 else rows[0]
         b_in = np.concatenate(rhs)
-        problem = qpmod.QP(np.ones(w.size), st.A_eq / w, tau / self.tau_scale, A_in, b_in,
+        problem = qpmod.QP(np.ones(w.size), st.A_eq_w, tau / self.tau_scale, A_in, b_in,
                            lb * w[:m], ub * w[:m])
         return problem, st, mask, prev
 
@@ -414,9 +418,7 @@ class ThrustAllocator:
         out, rhs = [], []
 
         def row(cx, cy, b):
-            r = np.zeros(nvar)
-            r[jx], r[jy] = cx, cy
-            out.append(r)
+            out.append((cx, cy))
             rhs.append(b)
 
         radial = delta < 0.5 * math.pi and Tn - d <= (Tn + d) * math.cos(delta)
@@ -436,7 +438,10 @@ class ThrustAllocator:
             fx, fy = Tn * ca, Tn * sa
             lb[jx], ub[jx] = max(-1.0, fx - e), min(1.0, fx + e)
             lb[jy], ub[jy] = max(-1.0, fy - e), min(1.0, fy + e)
-        return np.array(out).reshape(-1, nvar), np.array(rhs)
+        rows = np.zeros((len(out), nvar))
+        if out:
+            rows[:, [jx, jy]] = out
+        return rows, np.array(rhs)
 
     # ----------------------------------------------------------------- methods
     def allocate(self, tau, previous=None, dt: float | None = None,
