@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+import statistics
 import sys
 import time
 
@@ -33,20 +34,24 @@ from marine_gnc.models.vessel import load_vessel  # noqa: E402
 from marine_gnc.sim.vessel import Plant  # noqa: E402
 
 
-def rate(step, n: int) -> float:
-    """Steps per second of ``step()`` over ``n`` calls (best of three)."""
-    best = float('inf')
-    for _ in range(3):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            step()
-        best = min(best, time.perf_counter() - t0)
-    return n / best
+def measure(cands: list, n: int, reps: int) -> dict:
+    """Steps per CPU second of each ``(name, step, n_steps)``, interleaved: ``reps`` rounds,
+    every candidate once per round (a load change hits all alike); returns name ->
+    (min, median) of the per-round CPU time per step, as steps/s (best, median)."""
+    per = {name: [] for name, _, _ in cands}
+    for _ in range(reps):
+        for name, step, k in cands:
+            t0 = time.process_time()
+            for _ in range(k):
+                step()
+            per[name].append((time.process_time() - t0) / k)
+    return {name: (1.0 / min(v), 1.0 / statistics.median(v)) for name, v in per.items()}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--steps', type=int, default=20000)
+    ap.add_argument('--steps', type=int, default=5000, help='steps per candidate and round')
+    ap.add_argument('--reps', type=int, default=7, help='interleaved rounds')
     args = ap.parse_args()
     dt = 0.05
     rows = []
@@ -58,8 +63,8 @@ def main() -> None:
     rvg = GunnerusManeuvering3DoF(dt, method='RK4')
     tau_rvg = np.array([2e3, 1e3, 5e3])
     rvg.set_nu(np.array([1.0, 0.0, 0.0]))
-    base = rate(lambda: rvg.integrate(0.5, np.pi / 4, tau_rvg), args.steps)
-    rows.append(('MCSimPython GunnerusManeuvering3DoF RK4 (baseline)', base))
+    base_name = 'MCSimPython GunnerusManeuvering3DoF RK4 (baseline)'
+    rows.append((base_name, lambda: rvg.integrate(0.5, np.pi / 4, tau_rvg), args.steps))
 
     v = load_vessel()
     x = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
@@ -69,12 +74,12 @@ def main() -> None:
 
     def ours():
         state['x'] = v.step(state['x'], tau, v_c, dt)
-    rows.append(('marine_gnc VesselModel.step RK4 (supply vessel)', rate(ours, args.steps)))
+    rows.append(('marine_gnc VesselModel.step RK4 (supply vessel)', ours, args.steps))
 
     plant = Plant(v, dt=dt, seed=1)
     plant.thrust_cmd[:] = 5e4
-    rows.append(('marine_gnc simulation.Plant.step (+actuators, env)',
-                 rate(plant.step, args.steps // 2)))
+    rows.append(('marine_gnc simulation.Plant.step (+actuators, env)', plant.step,
+                 args.steps))
 
     try:
         from marine_gnc.models.craft import load_craft, rk4
@@ -85,15 +90,17 @@ def main() -> None:
 
         def craft():
             xs['x'] = rk4(ship, xs['x'], u, z3, z6, dt)
-        rows.append(('marine_gnc container ship craft.rk4 (9 states)',
-                     rate(craft, args.steps // 2)))
+        rows.append(('marine_gnc container ship craft.rk4 (9 states)', craft, args.steps))
     except Exception as exc:   # noqa: BLE001 - optional row
         print(f'(container ship row skipped: {exc})')
 
-    print(f'plant step rate, dt = {dt} s, best of 3 x {args.steps} steps')
-    print(f'  {"model":56s} {"steps/s":>10s} {"ratio":>7s}')
-    for name, r in rows:
-        print(f'  {name:56s} {r:10.0f} {r / base:7.2f}')
+    res = measure(rows, args.steps, args.reps)
+    base = res[base_name][0]
+    print(f'plant step rate, dt = {dt} s, CPU time, {args.reps} interleaved rounds of '
+          f'{args.steps} steps; numpy {np.__version__}')
+    print(f'  {"model":56s} {"steps/s best":>12s} {"median":>8s} {"ratio":>6s}')
+    for name, (best, med) in res.items():
+        print(f'  {name:56s} {best:12.0f} {med:8.0f} {best / base:6.2f}')
 
 
 if __name__ == '__main__':
