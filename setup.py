@@ -32,11 +32,11 @@ EXECUTABLES = [
 
 def config_data_files(root: str = 'config') -> list:
     """(share/marine_gnc/<dir>, [files]) for every directory under ``config/`` holding YAML,
-    RViz configs or Foxglove layouts."""
+    RViz configs, Foxglove layouts or the SROS2 policy."""
     out = []
     for dirpath, dirnames, _ in os.walk(root):
         dirnames.sort()
-        files = sorted(f for ext in ('*.yaml', '*.rviz', '*.json')
+        files = sorted(f for ext in ('*.yaml', '*.rviz', '*.json', '*.xml')
                        for f in glob(os.path.join(dirpath, ext)))
         if files:
             out.append((os.path.join('share', package_name, dirpath), files))
