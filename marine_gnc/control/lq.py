@@ -4,16 +4,23 @@ Pure numpy/scipy, no ROS. The Riccati equation is solved with
 :func:`scipy.linalg.solve_continuous_are` (a Schur-vector method with balancing); this module
 adds the input checks, the controllability diagnosis and the book's tracker and DP models.
 
+The finite-horizon LQ trajectory tracker of Section 13.1.3 integrates the differential Riccati
+equation and the feedforward (adjoint) equations backwards in time with
+:func:`scipy.integrate.solve_ivp` (:func:`lq_finite_horizon`).
+
 Public functions
 ----------------
-lqr, lqtracker, ctrb, obsv, rank, is_stabilizable, are_residual, dp_lq_model (DPModel).
+lqr, lqtracker, ctrb, obsv, rank, is_stabilizable, are_residual, dp_lq_model (DPModel),
+lq_finite_horizon (LQFiniteHorizon, LQSimulation).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple
 
 import numpy as np
+import scipy.integrate
 import scipy.linalg
 
 
@@ -252,3 +259,366 @@ def dp_lq_model(M, D, T_thr) -> DPModel:
     G = np.vstack((Z, Z, Minv))
     H = np.hstack((eye, Z, Z))
     return DPModel(A, B, C, Aa, Ba, F, G, H)
+
+
+# ----------------------------------------------------------------------------- finite horizon
+# Section 13.1.3: the LQ trajectory-tracking problem on a finite horizon [t0, T], solved with
+# the differential Riccati equation (DRE) and the adjoint (feedforward) equations integrated
+# backwards from their terminal conditions.
+
+Signal = Callable[[float], object]
+
+
+def _number(name: str, v) -> float:
+    if isinstance(v, bool):
+        raise ValueError(f'{name} must be a number, got {v!r}')
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a number, got {v!r}') from None
+    if not np.isfinite(f):
+        raise ValueError(f'{name} must be finite, got {v!r}')
+    return f
+
+
+def _psd(name: str, X: np.ndarray) -> np.ndarray:
+    if np.linalg.eigvalsh(X).min() < -1e-12 * max(1.0, np.abs(X).max()):
+        raise ValueError(f'{name} must be positive semi-definite')
+    return X
+
+
+def _signal(name: str, f: Signal | None, dim: int, times) -> Signal | None:
+    """A known future signal t -> (dim,) array, checked at a few times of the horizon."""
+    if f is None:
+        return None
+    if not callable(f):
+        raise ValueError(f'{name} must be a callable t -> array of {dim} values')
+
+    def g(t: float) -> np.ndarray:
+        return np.asarray(f(t), dtype=float).reshape(-1)
+
+    for tk in times:
+        v = g(tk)
+        if v.shape != (dim,):
+            raise ValueError(f'{name}(t) must have {dim} values, got {v.size} at t = {tk:g}')
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f'{name}(t) is NaN or Inf at t = {tk:g}')
+    return g
+
+
+@dataclass(frozen=True)
+class LQSimulation:
+    """A closed-loop run of x_dot = A x + B u + E w (13.24) and its cost (13.31).
+
+    Attributes
+    ----------
+    t : (N,) times; x : (N, n) states; u : (N, m) inputs; e : (N, p) errors
+    C (x - x_d) (13.30); J : float, the cost (13.31) over the run (terminal term included);
+    J_t : (N,) the running part 1/2 int (e^T Q e + u^T R u) dt up to each t.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    e: np.ndarray
+    J: float
+    J_t: np.ndarray
+
+
+@dataclass(frozen=True)
+class LQFiniteHorizon:
+    """Solution of the finite-horizon LQ trajectory-tracking problem (13.31), (13.37)-(13.43).
+
+    Built by :func:`lq_finite_horizon`. The optimal control is
+
+        u(t, x) = -R^-1 B^T [P(t) x + h_1(t) + h_2(t)] = -K(t) x + u_ff(t)      (13.37)
+
+    with K = R^-1 B^T P the time-varying feedback gain and u_ff = -R^-1 B^T (h_1 + h_2) the
+    feedforward of the known future reference x_d(t) (h_1) and disturbance w(t) (h_2).
+
+    Attributes
+    ----------
+    t : (N,) numpy.ndarray
+        Time grid on [t0, T] (increasing).
+    P : (N, n, n) numpy.ndarray
+        DRE solution (13.38) on the grid.
+    K : (N, m, n) numpy.ndarray
+        Feedback gain R^-1 B^T P(t) (u = -K x + u_ff, as ``lqr``'s K).
+    h1, h2 : (N, n) numpy.ndarray
+        Adjoint states (13.39) (reference) and (13.40) (disturbance) on the grid.
+    A, B, C, Q, R, Qf, E : numpy.ndarray
+        The problem (Q, Qf on the error e = C (x - x_d); E is n x 0 without disturbance).
+    x_d, w : callable or None
+        The known future reference and disturbance.
+    sol : scipy.integrate.OdeSolution
+        Dense output of the backward integration, y = [vec(P), h1, h2]; evaluates the
+        solution between grid points.
+    nfev : int
+        Right-hand-side evaluations of the backward integration.
+    """
+
+    t: np.ndarray
+    P: np.ndarray
+    K: np.ndarray
+    h1: np.ndarray
+    h2: np.ndarray
+    A: np.ndarray = field(repr=False)
+    B: np.ndarray = field(repr=False)
+    C: np.ndarray = field(repr=False)
+    Q: np.ndarray = field(repr=False)
+    R: np.ndarray = field(repr=False)
+    Qf: np.ndarray = field(repr=False)
+    E: np.ndarray = field(repr=False)
+    x_d: Signal | None = field(repr=False)
+    w: Signal | None = field(repr=False)
+    sol: object = field(repr=False)
+    nfev: int = 0
+
+    @property
+    def h(self) -> np.ndarray:
+        """h_1 + h_2 on the grid, (N, n)."""
+        return self.h1 + self.h2
+
+    @property
+    def u_ff(self) -> np.ndarray:
+        """Feedforward -R^-1 B^T (h_1 + h_2) on the grid, (N, m)."""
+        return -np.linalg.solve(self.R, self.B.T @ self.h.T).T
+
+    def _y(self, t: float) -> np.ndarray:
+        t = float(t)
+        if not (self.t[0] - 1e-9 * max(1.0, abs(self.t[0])) <= t
+                <= self.t[-1] + 1e-9 * max(1.0, abs(self.t[-1]))):
+            raise ValueError(f't = {t:g} is outside the horizon [{self.t[0]:g}, '
+                             f'{self.t[-1]:g}]')
+        return self.sol(t)
+
+    def P_at(self, t: float) -> np.ndarray:
+        """P(t) (13.38) at any t of the horizon (dense output)."""
+        n = self.A.shape[0]
+        P = self._y(t)[:n * n].reshape(n, n)
+        return 0.5 * (P + P.T)
+
+    def K_at(self, t: float) -> np.ndarray:
+        """K(t) = R^-1 B^T P(t), (m, n)."""
+        return np.linalg.solve(self.R, self.B.T @ self.P_at(t))
+
+    def h_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(h_1(t), h_2(t)) of (13.39)-(13.40)."""
+        n = self.A.shape[0]
+        y = self._y(t)
+        return y[n * n:n * n + n], y[n * n + n:]
+
+    def feedforward(self, t: float) -> np.ndarray:
+        """u_ff(t) = -R^-1 B^T (h_1(t) + h_2(t)), (m,)."""
+        h1, h2 = self.h_at(t)
+        return -np.linalg.solve(self.R, self.B.T @ (h1 + h2))
+
+    def u(self, t: float, x) -> np.ndarray:
+        """The optimal control (13.37) at time t and state x, (m,)."""
+        n = self.A.shape[0]
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.shape != (n,):
+            raise ValueError(f'x must have {n} values, got {x.size}')
+        y = self._y(t)
+        P = y[:n * n].reshape(n, n)
+        lam = 0.5 * (P + P.T) @ x + y[n * n:n * n + n] + y[n * n + n:]
+        return -np.linalg.solve(self.R, self.B.T @ lam)
+
+    def simulate(self, x0, control: Callable[[float, np.ndarray], object] | None = None,
+                 t_eval=None, rtol: float = 1e-10, atol: float = 1e-12) -> LQSimulation:
+        """Run the plant x_dot = A x + B u + E w(t) (13.24) from x(t0) = x0 over the horizon.
+
+        Parameters
+        ----------
+        x0 : (n,) array_like
+            Initial state.
+        control : callable (t, x) -> (m,), optional
+            The control law; default the optimal :meth:`u` (13.37). Another law (e.g. the
+            LTI tracker u = G1 x + G2 y_d + G3 w of :func:`lqtracker`) gives its cost on the
+            same problem for comparison.
+        t_eval : (N,) array_like, optional
+            Output times (default the solution's grid).
+        rtol, atol : float
+            Tolerances of :func:`scipy.integrate.solve_ivp` (DOP853).
+
+        Returns
+        -------
+        LQSimulation
+            The run and its cost (13.31), integrated with the state.
+        """
+        A, B, C, Q, R, E = self.A, self.B, self.C, self.Q, self.R, self.E
+        n, m = B.shape
+        x0 = _matrix('x0', np.asarray(x0, dtype=float).reshape(1, -1), (1, n))[0]
+        law = self.u if control is None else control
+        t0, T = float(self.t[0]), float(self.t[-1])
+        t_eval = self.t if t_eval is None else np.asarray(t_eval, dtype=float)
+        xd = self.x_d or (lambda t: np.zeros(n))
+        w = self.w or (lambda t: np.zeros(E.shape[1]))
+
+        def u_of(t, x):
+            u = np.asarray(law(t, x), dtype=float).reshape(-1)
+            if u.shape != (m,):
+                raise ValueError(f'control must return {m} values, got {u.size}')
+            return u
+
+        def rhs(t, y):
+            x = y[:n]
+            u = u_of(t, x)
+            e = C @ (x - xd(t))
+            dx = A @ x + B @ u + E @ w(t)
+            return np.concatenate((dx, [0.5 * (e @ Q @ e + u @ R @ u)]))
+
+        res = scipy.integrate.solve_ivp(rhs, (t0, T), np.concatenate((x0, [0.0])),
+                                        method='DOP853', t_eval=t_eval, rtol=rtol, atol=atol)
+        if not res.success:
+            raise ValueError(f'closed-loop integration failed: {res.message}')
+        x = res.y[:n].T
+        u = np.array([u_of(tk, xk) for tk, xk in zip(res.t, x)])
+        e = np.array([C @ (xk - xd(tk)) for tk, xk in zip(res.t, x)])
+        J_t = res.y[n]
+        eT = e[-1] if np.isclose(res.t[-1], T) else C @ (res.y[:n, -1] - xd(T))
+        J = float(J_t[-1] + 0.5 * eT @ self.Qf @ eT)
+        return LQSimulation(res.t, x, u, e, J, J_t)
+
+
+def lq_finite_horizon(A, B, C, Q, R, T: float, *, Qf=None, E=None, x_d: Signal | None = None,
+                      w: Signal | None = None, t0: float = 0.0, t_eval=None, num: int = 1001,
+                      method: str = 'DOP853', rtol: float = 1e-10,
+                      atol: float = 1e-12) -> LQFiniteHorizon:
+    """Finite-horizon LQ trajectory tracking, Section 13.1.3, (13.24)-(13.47).
+
+    Minimizes J = 1/2 e(T)^T Q_f e(T) + 1/2 int_t0^T (e^T Q e + u^T R u) dt (13.31), e =
+    C (x - x_d) (13.30), subject to x_dot = A x + B u + E w (13.24) with x_d(t) and w(t)
+    known on the whole horizon. With Q~ = C^T Q C (13.36) and Q~_f = C^T Q_f C the solution
+    (13.37) needs
+
+        P_dot  = -P A - A^T P + P B R^-1 B^T P - Q~                 (13.38)
+        h1_dot = -(A - B R^-1 B^T P)^T h1 + Q~ x_d                  (13.39)
+        h2_dot = -(A - B R^-1 B^T P)^T h2 - P E w                   (13.40)
+        P(T) = Q~_f,  h1(T) = -Q~_f x_d(T),  h2(T) = 0              (13.41)-(13.43)
+
+    integrated backwards from T to t0. Instead of the Euler recursion (13.44) or the change
+    of variable tau = T - t (13.45)-(13.47), :func:`scipy.integrate.solve_ivp` integrates
+    directly from T down to t0 (it accepts a decreasing span; the same thing), with dense
+    output so that P, h1, h2 are known between the grid points. For T -> infinity, P(t0) tends
+    to the ARE solution P_inf (13.58) of :func:`lqr` and, for constant x_d and w, h1 and h2 to
+    (13.62)-(13.63), i.e. the control to the LTI tracker (13.64)-(13.67) of
+    :func:`lqtracker`.
+
+    Parameters
+    ----------
+    A : (n, n), B : (n, m), C : (p, n) array_like
+        Plant and output matrices.
+    Q : (p, p) array_like
+        Tracking-error weight, symmetric positive semi-definite.
+    R : (m, m) array_like
+        Input weight, symmetric positive definite.
+    T : float
+        Final time (s), > t0.
+    Qf : (p, p) array_like, optional
+        Terminal error weight (PSD), default 0 (the index (13.34)).
+    E : (n, q) array_like, optional
+        Disturbance matrix; needed with ``w``.
+    x_d : callable t -> (n,), optional
+        Desired state known for all t in [t0, T] (e.g. from the generator (13.32)); default 0.
+    w : callable t -> (q,), optional
+        Disturbance known for all t in [t0, T]; default 0.
+    t0 : float
+        Initial time.
+    t_eval : array_like, optional
+        Increasing grid in [t0, T] for the returned arrays; default ``num`` points.
+    num : int
+        Points of the default grid (>= 2).
+    method, rtol, atol
+        :func:`scipy.integrate.solve_ivp` integrator and tolerances (DOP853, 1e-10, 1e-12:
+        about ten significant digits of P; 'Radau' or 'LSODA' for stiff plants).
+
+    Returns
+    -------
+    LQFiniteHorizon
+        t, P, K, h1, h2 on the grid; ``u(t, x)``, ``P_at``, ``K_at``, ``feedforward`` and
+        ``simulate`` anywhere on the horizon.
+
+    Raises
+    ------
+    ValueError
+        A non-square A, shapes that do not fit, NaN/Inf, an asymmetric Q, R or Q_f, Q or Q_f
+        not positive semi-definite, R not positive definite, T <= t0, ``w`` without E, a
+        signal of the wrong size or not finite, or a failed integration.
+    """
+    A = _matrix('A', A)
+    n = A.shape[0]
+    if A.shape != (n, n):
+        raise ValueError(f'A must be square, got {A.shape}')
+    B = _matrix('B', B, (n, None))
+    m = B.shape[1]
+    C = _matrix('C', C, (None, n))
+    p = C.shape[0]
+    Q = _psd('Q', _symmetric('Q', _matrix('Q', Q, (p, p))))
+    R = _symmetric('R', _matrix('R', R, (m, m)))
+    if np.linalg.eigvalsh(R).min() <= 0:
+        raise ValueError('R must be positive definite')
+    if Qf is None:
+        Qf = np.zeros((p, p))
+    else:
+        Qf = _psd('Qf', _symmetric('Qf', _matrix('Qf', Qf, (p, p))))
+    t0 = _number('t0', t0)
+    T = _number('T', T)
+    if T <= t0:
+        raise ValueError(f'the final time T = {T:g} must be after t0 = {t0:g}')
+    if w is not None and E is None:
+        raise ValueError('a disturbance w needs its matrix E (x_dot = A x + B u + E w)')
+    E = np.zeros((n, 0)) if E is None else _matrix('E', E, (n, None))
+    q = E.shape[1]
+    times = (t0, 0.5 * (t0 + T), T)
+    xd = _signal('x_d', x_d, n, times)
+    wf = _signal('w', w, q, times)
+    for name, v in (('rtol', rtol), ('atol', atol)):
+        if not (_number(name, v) > 0):
+            raise ValueError(f'{name} must be positive, got {v}')
+    if t_eval is None:
+        if isinstance(num, bool) or not isinstance(num, (int, np.integer)) or num < 2:
+            raise ValueError(f'num must be an integer >= 2, got {num!r}')
+        grid = np.linspace(t0, T, int(num))
+    else:
+        grid = _matrix('t_eval', np.asarray(t_eval, dtype=float).reshape(1, -1))[0]
+        if grid.size < 1 or np.any(np.diff(grid) <= 0) or grid[0] < t0 or grid[-1] > T:
+            raise ValueError(f't_eval must be increasing within [{t0:g}, {T:g}]')
+
+    Qt = C.T @ Q @ C                                    # (13.36)
+    Qft = C.T @ Qf @ C
+    S = B @ np.linalg.solve(R, B.T)                     # B R^-1 B^T
+    n2 = n * n
+
+    def rhs(t, y):
+        P = y[:n2].reshape(n, n)
+        P = 0.5 * (P + P.T)
+        PA = P @ A
+        dP = -PA - PA.T + P @ S @ P - Qt                # (13.38)
+        AcT = (A - S @ P).T
+        dh1 = -AcT @ y[n2:n2 + n]                       # (13.39)
+        if xd is not None:
+            dh1 = dh1 + Qt @ xd(t)
+        dh2 = -AcT @ y[n2 + n:]                         # (13.40)
+        if wf is not None:
+            dh2 = dh2 - P @ (E @ wf(t))
+        return np.concatenate((dP.ravel(), dh1, dh2))
+
+    h1T = -Qft @ xd(T) if xd is not None else np.zeros(n)     # (13.42)
+    yT = np.concatenate((Qft.ravel(), h1T, np.zeros(n)))      # (13.41), (13.43)
+    try:
+        res = scipy.integrate.solve_ivp(rhs, (T, t0), yT, method=method, t_eval=grid[::-1],
+                                        dense_output=True, rtol=rtol, atol=atol)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f'backward integration refused: {exc}') from exc
+    if not res.success:
+        raise ValueError(f'backward integration of the Riccati equation failed: {res.message}')
+    Y = res.y[:, ::-1].T
+    if not np.all(np.isfinite(Y)):
+        raise ValueError('the Riccati solution is not finite')
+    P = Y[:, :n2].reshape(-1, n, n)
+    P = 0.5 * (P + np.transpose(P, (0, 2, 1)))
+    K = np.linalg.solve(R, B.T @ P)
+    return LQFiniteHorizon(t=res.t[::-1].copy(), P=P, K=K, h1=Y[:, n2:n2 + n],
+                           h2=Y[:, n2 + n:], A=A, B=B, C=C, Q=Q, R=R, Qf=Qf, E=E, x_d=xd,
+                           w=wf, sol=res.sol, nfev=int(res.nfev))
