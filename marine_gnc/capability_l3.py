@@ -69,6 +69,12 @@ class Level3Settings:
         Simulator seed (None: the scenario's).
     overrides : dict
         Further node parameters, by node (as ``scenario --set``), applied before the weather.
+    case : str
+        The Level 1 case this analysis is of (``intact``, a thruster, a group of the vessel
+        YAML); its actuators are ``failed``.
+    failed : tuple of str
+        Actuators out of service: failed in the plant and left out by the allocation from the
+        start (the capability after the failure, once the system has reconfigured).
     """
 
     scenario: str = 'dp_demo'
@@ -79,6 +85,8 @@ class Level3Settings:
     tolerance: float = DEFAULT_TOLERANCE
     seed: int | None = None
     overrides: dict = field(default_factory=dict)
+    case: str = INTACT
+    failed: tuple = ()
 
     def check(self) -> 'Level3Settings':
         """Self, or ValueError naming the bad parameter."""
@@ -93,6 +101,8 @@ class Level3Settings:
             raise ValueError(f'seed must be a non-negative integer, got {self.seed!r}')
         if not isinstance(self.overrides, dict):
             raise ValueError('overrides must be a mapping node -> {parameter: value}')
+        if not all(isinstance(n, str) and n for n in self.failed):
+            raise ValueError(f'failed must be actuator names, got {self.failed!r}')
         return self
 
 
@@ -158,6 +168,9 @@ def simulate(direction_deg: float, wind_speed: float, settings: Level3Settings,
         if settings.seed is not None:
             sim['seed'] = int(settings.seed)
         sim.update(environment_overrides(direction_deg, wind_speed, table))
+        if settings.failed:
+            sim['failed_actuators'] = list(settings.failed)
+            ov.setdefault('allocation', {})['failed_actuators'] = list(settings.failed)
         stack = scenario_stack(sc, ov)
         stack.record = False
         x0 = np.asarray(stack.plant.values.get('initial_state', [0.0] * 6), dtype=float)
@@ -373,15 +386,31 @@ def run_level3(directions_deg: Sequence[float] = (0.0, 90.0, 180.0, 270.0),
 
 
 def level1_intact(directions_deg: Sequence[float], vessel: str = 'supply_vessel',
-                  table: BeaufortTable | None = None):
-    """The intact Level 1 limits of the same directions (default Level 1 settings).
+                  table: BeaufortTable | None = None, case: str = INTACT):
+    """The Level 1 limits of the same directions (default Level 1 settings) for ``case``
+    (default intact).
 
     Returns
     -------
     marine_gnc.capability.Level1Result
     """
     from marine_gnc.models.vessel import load_vessel
-    return Level1(load_vessel(vessel), table).run(list(directions_deg), cases=[INTACT])
+    return Level1(load_vessel(vessel), table).run(list(directions_deg), cases=[case])
+
+
+def case_actuators(case: str, vessel: str = 'supply_vessel') -> tuple[str, ...]:
+    """The actuators a Level 1 case name takes out (intact: none).
+
+    Raises
+    ------
+    ValueError
+        Unknown case (the message lists the known ones).
+    """
+    from marine_gnc.models.vessel import load_vessel
+    lv1 = Level1(load_vessel(vessel))
+    if case not in lv1.case_failed:
+        raise ValueError(f'unknown case "{case}"; known: {", ".join(lv1.cases)}')
+    return tuple(lv1.case_failed[case])
 
 
 def plot(result: Level3Result, path: Path, level1=None, title: str = '') -> None:
@@ -410,16 +439,17 @@ def plot(result: Level3Result, path: Path, level1=None, title: str = '') -> None
         dd, vv = dd[o], vv[o]
         return np.radians(np.append(dd, dd[0])), np.append(vv, vv[0])
 
-    if level1 is not None:
-        v1 = level1.wind_speed[INTACT]
-        ax.plot(*closed(level1.directions_deg, v1), color='k', lw=2.2, zorder=4,
-                label='Level 1 intact (static balance'
-                      + (', capped at the table top)' if np.all(level1.capped[INTACT])
-                         else ')'))
     s = result.settings
+    case = s.case if s.case == INTACT else f'{s.case} failed'
+    if level1 is not None:
+        v1 = level1.wind_speed[s.case]
+        ax.plot(*closed(level1.directions_deg, v1), color='k', lw=2.2, zorder=4,
+                label=f'Level 1 {case} (static balance'
+                      + (', capped at the table top)' if np.all(level1.capped[s.case])
+                         else ')'))
     ax.plot(*closed(result.directions_deg, result.wind_speed), color='tab:red', lw=1.8,
             marker='o', ms=5, zorder=5,
-            label=f'Level 3 intact (closed loop, {s.settle:g} s + {s.window:g} s, '
+            label=f'Level 3 {case} (closed loop, {s.settle:g} s + {s.window:g} s, '
                   f'< {s.max_position:g} m, < {s.max_heading_deg:g} deg)')
     cap_ = result.capped
     if np.any(cap_):

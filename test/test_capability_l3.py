@@ -96,7 +96,26 @@ def test_environment_overrides_follow_the_table():
 
 @pytest.mark.parametrize('opt', [['--settle', '-1'], ['--window', '0'],
                                  ['--tolerance', 'nan'], ['--max-position', '0'],
-                                 ['--workers', '0'], ['--scenario', 'no_such_scenario']])
+                                 ['--workers', '0'], ['--scenario', 'no_such_scenario'],
+                                 ['--case', 'no_such_thruster']])
 def test_bad_input_is_refused(opt, tmp_path, capsys):
     assert cli.main(opt + ['-o', str(tmp_path)]) == 2
     assert 'error' in capsys.readouterr().err
+
+
+def test_failure_case_costs_excursion_in_the_same_weather():
+    # A bow tunnel thruster out (plant and allocation), beam sea at 20 m/s, same seed: the
+    # loop still holds, with a larger excursion than intact (2.68 m against 2.06 m here).
+    assert l3.case_actuators('bow_tunnel_1') == ('bow_tunnel_1',)
+    assert l3.case_actuators('intact') == ()
+    with pytest.raises(ValueError, match='known: intact, bow_tunnel_1'):
+        l3.case_actuators('bow_tunnel_9')
+    rows = {}
+    for case in ('intact', 'bow_tunnel_1'):
+        st = l3.Level3Settings(settle=100, window=100, case=case,
+                               failed=l3.case_actuators(case))
+        rows[case] = l3.simulate(90.0, 20.0, st)
+        assert rows[case]['error'] == ''
+    print(f"\nbeam 20 m/s: max excursion intact {rows['intact']['max_position']:.2f} m, "
+          f"bow_tunnel_1 failed {rows['bow_tunnel_1']['max_position']:.2f} m")
+    assert rows['bow_tunnel_1']['max_position'] > 1.1 * rows['intact']['max_position']

@@ -44,6 +44,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--tolerance', type=float, default=l3.DEFAULT_TOLERANCE,
                     help='bisection bracket width (m/s)')
     ap.add_argument('--seed', type=int, default=None, help='simulator seed (scenario\'s)')
+    ap.add_argument('--case', default='intact',
+                    help='intact, a thruster or a group of the vessel YAML: its actuators '
+                         'failed in the plant and left out by the allocation')
     ap.add_argument('--workers', type=int, default=2, help='embedded LocalCluster processes')
     ap.add_argument('--scheduler', default=None, help='address of a running Dask scheduler')
     ap.add_argument('--output', '-o', default='runs/capability_l3', help='output directory')
@@ -60,12 +63,13 @@ def main(args: list[str] | None = None) -> int:
     except SystemExit as exc:         # --help (0) or an argparse error (2, message printed)
         return int(exc.code or 0)
     try:
-        st = l3.Level3Settings(scenario=a.scenario, settle=a.settle, window=a.window,
-                               max_position=a.max_position, max_heading_deg=a.max_heading,
-                               tolerance=a.tolerance, seed=a.seed).check()
         from marine_gnc.runs.scenario import load_scenario
         sc = load_scenario(a.scenario)
-        lv1 = l3.level1_intact(a.directions, vessel=sc.vessel)
+        st = l3.Level3Settings(scenario=a.scenario, settle=a.settle, window=a.window,
+                               max_position=a.max_position, max_heading_deg=a.max_heading,
+                               tolerance=a.tolerance, seed=a.seed, case=a.case,
+                               failed=l3.case_actuators(a.case, sc.vessel)).check()
+        lv1 = l3.level1_intact(a.directions, vessel=sc.vessel, case=a.case)
 
         def progress(row):
             if not a.quiet:
@@ -81,17 +85,17 @@ def main(args: list[str] | None = None) -> int:
         return 2
     out = Path(a.output)
     out.mkdir(parents=True, exist_ok=True)
-    data = res.to_dict({'wind_speed': lv1.wind_speed[l3.INTACT],
-                        'capped': lv1.capped[l3.INTACT]})
+    data = res.to_dict({'wind_speed': lv1.wind_speed[a.case],
+                        'capped': lv1.capped[a.case]})
     (out / 'capability_l3.json').write_text(json.dumps(data, indent=1, default=float) + '\n')
     if not a.no_plot:
         l3.plot(res, out / 'capability_l3.png', lv1)
     if not a.quiet:
         print(f'{"dir deg":>8} {"L3 m/s":>7} {"BF":>3} {"L1 m/s":>7} {"sims":>5} {"wall s":>7}')
         for k, d in enumerate(res.directions_deg):
-            v1 = lv1.wind_speed[l3.INTACT][k]
+            v1 = lv1.wind_speed[a.case][k]
             print(f'{d:8.1f} {res.wind_speed[k]:7.2f} {res.table.band(res.wind_speed[k]):3d} '
-                  f'{v1:7.2f}{"*" if lv1.capped[l3.INTACT][k] else " "}'
+                  f'{v1:7.2f}{"*" if lv1.capped[a.case][k] else " "}'
                   f'{res.simulations[k]:5d} {res.wall_s[k]:7.1f}')
         print(f'[capability_l3] {int(res.simulations.sum())} simulations, '
               f'{res.total_wall_s:.1f} s wall ({res.workers or "external"} workers); '
