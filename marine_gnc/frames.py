@@ -280,3 +280,34 @@ def ned_to_enu(points: Any) -> np.ndarray:
     out = p[..., [1, 0, 2]]
     out[..., 2] = 0.0 - out[..., 2]     # 0.0 - z: a surface point stays +0.0, not -0.0
     return out
+
+
+#: world frame ids without the ``_ned`` suffix (REP-103/REP-105 ENU world frames)
+_ENU_WORLD = ('map', 'odom', 'world', 'earth')
+
+
+def twist_to_nu(msg: Any) -> np.ndarray:
+    """Body velocity command nu = [u, v, r] in FRD of a TwistStamped (``dp/velocity_setpoint``).
+
+    linear.x = u (surge), linear.y = v (sway), angular.z = r (yaw rate), SI units, in
+    ``base_link_frd`` (an empty frame id is taken as that); a REP-103 FLU body frame such as
+    ``base_link`` is converted (v_flu = -v, r_flu = -r). A world frame (``*_ned`` or ENU
+    ``map``, ``odom``, ...) is refused: the command is a body velocity.
+
+    Raises
+    ------
+    ValueError
+        On NaN/Inf or a world frame id.
+    """
+    fid = msg.header.frame_id
+    if is_ned(fid) or fid in _ENU_WORLD:
+        raise ValueError(f'velocity setpoint must be given in a body frame (base_link_frd), '
+                         f'got "{fid}"')
+    frd = is_frd(fid) or fid == ''
+    lin, ang = msg.twist.linear, msg.twist.angular
+    v = body_vector(lin.x, lin.y, lin.z, frd)
+    w = body_vector(ang.x, ang.y, ang.z, frd)
+    nu = np.array([v[0], v[1], w[2]])
+    if not finite(nu):
+        raise ValueError('non-finite velocity setpoint')
+    return nu

@@ -48,7 +48,7 @@ SLOW_MODULES = {
     'test_node_faults.py', 'test_dp_faults.py', 'test_package.py', 'test_bags.py',
     'test_rrd_node.py', 'test_los_node.py', 'test_autopilot_node.py', 'test_simulator_node.py',
     'test_craft_simulator.py', 'test_bad_input_processes.py', 'test_setpoint_cli.py',
-    'test_passive_observer_node.py',
+    'test_passive_observer_node.py', 'test_dp_fl_stack.py',
 }
 #: Single in-process tests that take seconds (long closed loops)
 SLOW_TESTS = (
@@ -61,6 +61,8 @@ SLOW_TESTS = (
     'test_dp_control.py::test_bias_feedforward_pd', 'test_dp_control.py::test_saturated_step',
     'test_los.py::test_container_ship_route',
     'test_bag_recover.py::test_recorder_sigkilled_mid_run_loses_at_most_one_second',
+    'test_dp_wohc.py::test_dp_demo',
+    'test_dp_fl_body.py::test_velocity_setpoint_across_processes',
 )
 
 

@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-LAWS = ('pid', 'lqr')
+LAWS = ('pid', 'lqr', 'fl_ned')
 
 
 @pytest.fixture(scope='module', params=LAWS)

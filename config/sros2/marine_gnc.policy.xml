@@ -109,6 +109,7 @@
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
             <topic>/dp/setpoint</topic>
+            <topic>/dp/velocity_setpoint</topic>
             <topic>/state/bias</topic>
             <topic>/state/odom</topic>
           </topics>

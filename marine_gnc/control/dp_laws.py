@@ -27,6 +27,9 @@ _MODULES = (
     'marine_gnc.control.dp',              # pid, lqr
     'marine_gnc.control.dp_nonlinear',    # pd_bias, backstepping, backstepping_accel, wopc
     'marine_gnc.control.dp_fl_ned',       # fl_ned
+    'marine_gnc.control.dp_fl_body',      # fl_body
+    'marine_gnc.control.dp_adaptive_fl',  # adaptive_fl
+    'marine_gnc.control.dp_wohc',         # wohc
 )
 
 for _module in _MODULES:

@@ -14,7 +14,10 @@ returns the commanded tau = [X, Y, N] (BODY) to publish with its stamp. It owns
   feedforward gate (:meth:`bias_usable`);
 - the step dt (:data:`FIRST_DT` for the first state, else ``min(t - t_prev, state_timeout)``);
 - the stale-state watchdog (zero tau once per tick), enable/disable and reset;
-- what ``/diagnostics`` reports (:meth:`status`).
+- the body velocity setpoint (``dp/velocity_setpoint``) of a velocity law (``fl_body``):
+  shaped by a second reference model, with its own watchdog (see :meth:`on_velocity_setpoint`);
+- what ``/diagnostics`` reports (:meth:`status`), with the running law's own key/values
+  (``law.diagnostics()``, e.g. the parameter estimates of ``adaptive_fl``).
 
 Log lines are queued in :attr:`DPControlLoop.log` as (level, text), level ``info``,
 ``error`` or ``refused`` (a refusal counted inside a control step: a throttled warning); the
@@ -46,6 +49,10 @@ MAX_SCHEDULE = 600.0
 
 #: input names (the node's topics), for refusal counters
 STATE = 'state/odom'
+VELOCITY_SETPOINT = 'dp/velocity_setpoint'
+
+#: a stopping velocity law holds position once |nu_d| is below this [m/s, m/s, rad/s]
+STOP_TOLERANCE = np.array([0.01, 0.01, math.radians(0.05)])
 
 #: the vessel file (read-only: the law, the capability and the defaults depend on it)
 VESSEL = ParamSpec('vessel', 'supply_vessel', 'vessel file in config/vessels/', read_only=True)
@@ -64,6 +71,25 @@ REFERENCE_PARAMS = (
               validator=n_values((3,), positive=True)),
 )
 REF_KEYS = tuple(s.name for s in REFERENCE_PARAMS)
+
+#: the body velocity setpoint of a velocity law (``fl_body``): its watchdog and the reference
+#: model (Section 10.2.1, as 13.2.1 suggests) that turns it into nu_d, nu_d_dot
+VELOCITY_PARAMS = (
+    ParamSpec('velocity_timeout', 1.0,
+              'dp/velocity_setpoint older than this (node clock): a velocity law ramps the '
+              'command to zero, then holds the position where it stopped', unit='s',
+              lo=0.01, hi=1e4),
+    ParamSpec('velocity_reference.wn', [0.1, 0.1, 0.1],
+              'velocity reference model natural frequency', unit='rad/s',
+              validator=n_values((3,), positive=True)),
+    ParamSpec('velocity_reference.zeta', [1.0, 1.0, 1.0],
+              'velocity reference model relative damping',
+              validator=n_values((3,), positive=True)),
+    ParamSpec('velocity_reference.a_max', [0.05, 0.05, math.radians(0.3)],
+              'velocity reference acceleration limit [m/s^2, m/s^2, rad/s^2]',
+              validator=n_values((3,), positive=True)),
+)
+VREF_KEYS = tuple(s.name for s in VELOCITY_PARAMS[1:])
 
 
 def law_spec() -> ParamSpec:
@@ -96,8 +122,10 @@ def shared_specs(vessel) -> list[ParamSpec]:
 
 def parameter_specs(vessel) -> list[ParamSpec]:
     """Every ``dp_controller`` parameter after :data:`VESSEL`, in declaration order: the
-    shared ones, every registered law's (each name once), the reference model's."""
-    return shared_specs(vessel) + REGISTRY.specs() + list(REFERENCE_PARAMS)
+    shared ones, every registered law's (each name once), the velocity setpoint's, the
+    reference model's."""
+    return (shared_specs(vessel) + REGISTRY.specs() + list(VELOCITY_PARAMS)
+            + list(REFERENCE_PARAMS))
 
 
 def law_keys() -> tuple[str, ...]:
@@ -109,6 +137,18 @@ def ref_kwargs(v: dict) -> dict:
     """ReferenceModel3 arguments from parameter values."""
     return {'wn': v['reference.wn'], 'zeta': v['reference.zeta'],
             'v_max': v['reference.v_max'], 'a_max': v['reference.a_max']}
+
+
+def vref_kwargs(v: dict) -> dict:
+    """ReferenceModel3 arguments of the velocity reference: the filter's "velocity" is the
+    acceleration nu_d_dot, so ``velocity_reference.a_max`` is its ``v_max``; no angle."""
+    return {'wn': v['velocity_reference.wn'], 'zeta': v['velocity_reference.zeta'],
+            'v_max': v['velocity_reference.a_max'], 'heading_index': None}
+
+
+def _is_velocity_law(law: DPLaw) -> bool:
+    """True for a law that takes a body velocity command (``velocity_command``)."""
+    return bool(getattr(law, 'velocity_command', False))
 
 
 def _differs(a: Any, b: Any) -> bool:
@@ -169,6 +209,12 @@ class DPControlLoop(Loop):
         self.log: list[tuple[str, str]] = []
         self._candidate: DPLaw | None = None
         self._now = 0.0
+        # body velocity setpoint (velocity laws): nu_r, when it arrived, the reference model
+        # and the mode: 'position' (hold / track eta_d), 'velocity', 'stopping' (stale)
+        self.vref = ReferenceModel3(**vref_kwargs(self.values))
+        self.velocity_setpoint: np.ndarray | None = None
+        self.velocity_received: float | None = None
+        self.velocity_mode = 'position'
 
     # ------------------------------------------------------------------ parameters
     def _build_law(self, v: dict) -> DPLaw:
@@ -217,6 +263,11 @@ class DPControlLoop(Loop):
                 ReferenceModel3(**ref_kwargs({k: values[k] for k in REF_KEYS}))
             except ValueError as exc:
                 return f'reference model refused: {exc}'
+        if any(k in changed for k in VREF_KEYS):
+            try:
+                ReferenceModel3(**vref_kwargs({k: values[k] for k in VREF_KEYS}))
+            except ValueError as exc:
+                return f'velocity reference model refused: {exc}'
         return None
 
     def apply(self, values: dict, changed: set) -> None:
@@ -233,8 +284,20 @@ class DPControlLoop(Loop):
             self.law = new
             if new.name != old.name:
                 self.log.append(('info', f'control law switched from {old.name} to {new.name}'))
+            if _is_velocity_law(new) and _is_velocity_law(old):
+                # the new design continues the velocity command where the old one was
+                new.nu_d, new.nu_d_dot = old.nu_d, old.nu_d_dot
+            elif self.velocity_mode != 'position':
+                # a position law takes over a moving vessel: it holds where it is
+                self.velocity_mode = 'position'
+                if self.eta is not None:
+                    self._hold_here(self.eta, 'position law took over')
         if any(k in changed for k in REF_KEYS):
             self.ref.configure(**ref_kwargs(self.values))
+        if any(k in changed for k in VREF_KEYS):
+            kw = vref_kwargs(self.values)
+            kw.pop('heading_index')
+            self.vref.configure(**kw)
 
     # ------------------------------------------------------------------ inputs
     def on_setpoint(self, eta_r: np.ndarray, t_sp: float) -> None:
@@ -253,6 +316,82 @@ class DPControlLoop(Loop):
             self.ref.set_setpoint(eta_r)
         self.log.append(('info', f'setpoint N {eta_r[0]:.2f} m, E {eta_r[1]:.2f} m, '
                                  f'heading {math.degrees(eta_r[2]):.1f} deg'))
+
+    def on_velocity_setpoint(self, nu_r, t: float, now: float) -> None:
+        """Body velocity setpoint nu_r = [u, v, r] (BODY, m/s, m/s, rad/s) stamped t, arrived
+        at node-clock time ``now``.
+
+        A velocity law (``fl_body``) follows it through the velocity reference model while
+        it is fresh (not older than ``velocity_timeout`` on the node clock at a control
+        step). When it goes stale the command ramps to zero through the same reference
+        model and, once |nu_d| is below :data:`STOP_TOLERANCE`, the position where the
+        vessel stopped becomes the setpoint and is held (the earlier ``dp/setpoint`` is
+        dropped); a fresh velocity setpoint takes over again. Position laws ignore it.
+
+        Raises
+        ------
+        Refused
+            Not 3 finite values, or a zero or out-of-order stamp (counted; the previous
+            velocity setpoint is kept).
+        """
+        try:
+            a = np.asarray(nu_r, dtype=float)
+        except (TypeError, ValueError):
+            raise self.refuse(VELOCITY_SETPOINT, 'velocity setpoint must be numeric; '
+                                                 'previous kept') from None
+        if a.shape != (3,):
+            raise self.refuse(VELOCITY_SETPOINT, f'velocity setpoint needs 3 values [u, v, r], '
+                                                 f'got shape {a.shape}; previous kept')
+        if not np.all(np.isfinite(a)):
+            raise self.refuse(VELOCITY_SETPOINT, 'non-finite velocity setpoint; previous kept')
+        self.admit_stamp(VELOCITY_SETPOINT, t)
+        self.velocity_setpoint = a.copy()
+        self.velocity_received = now
+
+    def velocity_fresh(self) -> bool:
+        """The velocity setpoint arrived within ``velocity_timeout`` (node clock)."""
+        return (self.velocity_received is not None
+                and self._now - self.velocity_received <= float(self.values['velocity_timeout']))
+
+    def _velocity_step(self, eta: np.ndarray, nu: np.ndarray, dt: float) -> dict:
+        """The velocity command of a velocity law at this control step: {} to hold
+        position (mode ``position``), else {'nu_d': ..., 'nu_d_dot': ...} from the velocity
+        reference (the policy of :meth:`on_velocity_setpoint`)."""
+        fresh = self.velocity_fresh()
+        if fresh and self.velocity_mode != 'velocity':
+            if self.velocity_mode == 'position':
+                # bumpless: start the reference at the command the law ran with (its
+                # position hold's), or at the measured velocity
+                nu0 = getattr(self.law, 'nu_d', None)
+                nd0 = getattr(self.law, 'nu_d_dot', None)
+                self.vref.reset(nu if nu0 is None else nu0, None if nd0 is None else nd0)
+            self.velocity_mode = 'velocity'
+            u, v, r = self.velocity_setpoint
+            self.log.append(('info', f'velocity control: u {u:.2f} m/s, v {v:.2f} m/s, '
+                                     f'r {math.degrees(r):.2f} deg/s (dp/velocity_setpoint)'))
+        elif not fresh and self.velocity_mode == 'velocity':
+            self.velocity_mode = 'stopping'
+            age = self._now - self.velocity_received
+            self.log.append(('error', f'{VELOCITY_SETPOINT} stale ({age:.2f} s): velocity '
+                                      'command ramps to zero, then the position is held'))
+        if self.velocity_mode == 'position':
+            return {}
+        target = self.velocity_setpoint if self.velocity_mode == 'velocity' else np.zeros(3)
+        nu_d, nu_d_dot, _ = self.vref.update(target, dt=dt)
+        if self.velocity_mode == 'stopping' and np.all(np.abs(nu_d) <= STOP_TOLERANCE):
+            self.velocity_mode = 'position'
+            self._hold_here(eta, 'velocity command at zero')
+            return {}
+        return {'nu_d': nu_d, 'nu_d_dot': nu_d_dot}
+
+    def _hold_here(self, eta: np.ndarray, why: str) -> None:
+        """Make the current position the setpoint and restart the reference there."""
+        self.setpoint = np.array(eta, dtype=float)
+        self.scheduled = None
+        self.ref.reset(self.setpoint)
+        self.ref.set_setpoint(self.setpoint)
+        self.log.append(('info', f'{why}: holding position N {eta[0]:.2f} m, E {eta[1]:.2f} m, '
+                                 f'heading {math.degrees(eta[2]):.1f} deg'))
 
     def on_bias(self, b: np.ndarray, t: float, now: float) -> list[tuple[Any, np.ndarray]]:
         """Bias estimate b (NED) stamped t; releases a state held for it.
@@ -337,13 +476,16 @@ class DPControlLoop(Loop):
             self._start_reference()
         if not self.enabled:
             return None
+        # a velocity law's command (may switch it to position hold, restarting the reference)
+        command = self._velocity_step(eta, nu, dt) if _is_velocity_law(self.law) else {}
         eta_d, eta_d_dot, eta_d_ddot = self.ref.update(dt=dt)
         # wopc needs no environmental estimate: a bias feedforward would cancel the weather
         # force that turns the bow (requires_bias False)
         bias = self.bias if (self.bias_usable(t)
                              and getattr(self.law, 'requires_bias', True)) else None
         try:
-            tau = self.law.update(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias=bias)
+            tau = self.law.update(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias=bias,
+                                  **command)
         except ValueError as exc:
             self.last_error = str(exc)
             self.refused[STATE] += 1
@@ -385,6 +527,7 @@ class DPControlLoop(Loop):
         if flag and not self.enabled:
             self.enabled = True
             self.law.reset()
+            self.velocity_mode = 'position'
             if self.eta is not None:
                 self._start_reference()
             return 'DP enabled', None
@@ -398,6 +541,7 @@ class DPControlLoop(Loop):
     def reset(self) -> str:
         """``~/reset``: clear the integrator and internal states, restart the reference."""
         self.law.reset()
+        self.velocity_mode = 'position'
         if self.eta is not None:
             self._start_reference()
         return 'integrator cleared, reference restarted from the current state'
@@ -419,6 +563,17 @@ class DPControlLoop(Loop):
                                   f'{math.degrees(self.setpoint[2]):.1f} deg')
         if self.last_error:
             values['last_error'] = self.last_error
+        velocity_law = _is_velocity_law(self.law)
+        if self.velocity_setpoint is not None:
+            u, v, r = self.velocity_setpoint
+            values['velocity_setpoint'] = (f'{u:.3f}, {v:.3f}, {math.degrees(r):.2f} deg/s'
+                                           + ('' if velocity_law else
+                                              f' (ignored by {self.law.name})'))
+        if velocity_law:
+            values['mode'] = self.velocity_mode
+        diagnostics = getattr(self.law, 'diagnostics', None)
+        if diagnostics is not None:
+            values.update(diagnostics())
         if self.state_received is None:
             return Status(WARN, 'waiting for state/odom', values)
         age = now - self.state_received
@@ -427,7 +582,16 @@ class DPControlLoop(Loop):
             return Status(OK, 'disabled', values)
         if self.stale or age > self.state_timeout:
             return Status(ERROR, f'state/odom stale ({age:.1f} s): zero tau', values)
-        if self.eta_d is not None:
+        if velocity_law and self.velocity_mode != 'position':
+            nu_d = getattr(self.law, 'nu_d', None)
+            if nu_d is not None:
+                e = self.nu - nu_d
+                values['velocity_error'] = (f'{e[0]:.3f}, {e[1]:.3f}, '
+                                            f'{math.degrees(e[2]):.3f} deg/s')
+            if self.velocity_mode == 'stopping':
+                return Status(WARN, f'running ({self.law.name}): {VELOCITY_SETPOINT} stale, '
+                                    'stopping to hold position', values)
+        elif self.eta_d is not None:
             e = self.eta - self.eta_d
             values['position_error'] = f'{math.hypot(e[0], e[1]):.3f}'
             values['heading_error_deg'] = f'{math.degrees(ssa(e[2])):.2f}'

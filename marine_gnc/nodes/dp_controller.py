@@ -9,8 +9,14 @@ it with a bias estimate on ``state/bias``), ``backstepping`` (vectorial backstep
 (13.406), optional integral action by parameter adaptation, §13.3.4), ``backstepping_accel``
 (with acceleration feedback (13.414)-(13.439); the acceleration is a filtered derivative of
 the state's nu) and ``wopc`` (weather-optimal position control (13.466)-(13.529): the heading
-setpoint is ignored, the bow turns into the weather; no bias feedforward). The trajectory
-laws take eta_d, eta_d_dot, eta_d_ddot from the reference model below.
+setpoint is ignored, the bow turns into the weather; no bias feedforward), ``fl_ned``
+(feedback linearization in NED, (13.189)-(13.194)), ``fl_body`` (feedback linearization in
+BODY, velocity control (13.181)-(13.182): follows ``dp/velocity_setpoint``, holds position
+without one) and ``adaptive_fl`` (adaptive feedback linearization (13.213)-(13.226), the
+parameter estimates on /diagnostics); ``wohc`` (weather-optimal heading, §13.3.10 without the
+circle: PID position hold, the heading into the estimated mean force b_hat + K_i int e; the
+heading setpoint is ignored). The trajectory laws take eta_d, eta_d_dot, eta_d_ddot
+from the reference model below.
 
 Subscribes
     ``state/odom`` (nav_msgs/Odometry, reliable): the estimated LF state; every accepted
@@ -20,10 +26,17 @@ Subscribes
     ``bias_feedforward`` is true and the bias is not older than ``state_timeout``.
     ``dp/setpoint`` (geometry_msgs/PoseStamped, reliable): x = North, y = East in ``map_ned``
     (an ENU frame id such as ``map`` is converted), heading from the quaternion.
+    ``dp/velocity_setpoint`` (geometry_msgs/TwistStamped, reliable): body velocity command
+    for ``fl_body``: linear.x = u, linear.y = v (m/s), angular.z = r (rad/s) in
+    ``base_link_frd`` (empty frame id: the same; an FLU ``base_link`` is converted; a world
+    frame is refused). Shaped by the velocity reference model (``velocity_reference.*``);
+    older than ``velocity_timeout``: the command ramps to zero, then the position where the
+    vessel stopped is held. Position laws ignore it.
 Publishes
     ``control/tau`` (geometry_msgs/WrenchStamped, ``base_link_frd``, reliable): X, Y, N.
-    ``/diagnostics`` at 1 Hz: OK running or disabled, WARN waiting for the first state,
-    ERROR stale state (while enabled).
+    ``/diagnostics`` at 1 Hz: OK running or disabled, WARN waiting for the first state or a
+    stale velocity setpoint (stopping), ERROR stale state (while enabled); the law's own
+    key/values (``adaptive_fl``: each parameter estimate and which sit on their bound).
 Services
     ``dp/enable`` (std_srvs/SetBool): disabling publishes zero tau once, then nothing until
     enabled again; enabling restarts the reference model from the current state.
@@ -57,18 +70,25 @@ Parameters (defaults): ``vessel`` supply_vessel (read-only), ``law`` pid, ``stat
 ``backstepping.delta_k`` [0, 0] kg (zeros = M22 each, for backstepping_accel),
 ``backstepping.accel_filter`` 1.0 s; ``wopc.radius`` 20 m, ``wopc.rho_min`` 2 m, ``wopc.wn``
 [0.08]*3 rad/s, ``wopc.tangential_damping`` 0.06 1/s, ``wopc.k0`` 0.1 1/s, ``wopc.kp0`` 0 N/m
-(0 = 0.002 M22), ``wopc.sigma_ratio`` 0.1.
+(0 = 0.002 M22), ``wopc.sigma_ratio`` 0.1; ``fl_body.bandwidth`` [0.1]*3 rad/s,
+``fl_body.zeta`` [1]*3, ``fl_body.integral`` true, ``fl_body.position_gain`` [0.04]*3 1/s;
+``adaptive_fl.wn`` [0.08]*3 rad/s, ``adaptive_fl.zeta`` [1]*3, ``adaptive_fl.c0`` 0.04 1/s,
+``adaptive_fl.gamma`` [10, 100, 40, 0.2], ``adaptive_fl.bounds`` [0.4, 2.5];
+``velocity_timeout`` 1.0 s, ``velocity_reference.wn`` [0.1]*3 rad/s,
+``velocity_reference.zeta`` [1]*3, ``velocity_reference.a_max`` [0.05, 0.05 m/s^2,
+0.3 deg/s^2]. The full table with ranges: ``doc/parameters.md``.
 """
 
 from __future__ import annotations
 
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from std_srvs.srv import SetBool, Trigger
 
+from marine_gnc import frames
 from marine_gnc.config import ConfigError
 from marine_gnc.loops.base import Refused
-from marine_gnc.loops.dp import VESSEL, DPControlLoop, parameter_specs
+from marine_gnc.loops.dp import VELOCITY_SETPOINT, VESSEL, DPControlLoop, parameter_specs
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
 
@@ -101,6 +121,8 @@ class DPController(c.GncNode):
         self.create_subscription(Odometry, c.STATE_ODOM, self.on_state, c.RELIABLE_QOS)
         self.create_subscription(WrenchStamped, c.STATE_BIAS, self.on_bias, c.RELIABLE_QOS)
         self.create_subscription(PoseStamped, c.DP_SETPOINT, self.on_setpoint, c.RELIABLE_QOS)
+        self.create_subscription(TwistStamped, VELOCITY_SETPOINT, self.on_velocity_setpoint,
+                                 c.RELIABLE_QOS)
         self.create_service(SetBool, 'dp/enable', self.on_enable)
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.create_timer(self.watchdog_period, self.on_watchdog)
@@ -136,6 +158,20 @@ class DPController(c.GncNode):
         except ValueError as exc:
             return self.refuse(c.DP_SETPOINT, f'{exc}; previous setpoint kept')
         self.loop.on_setpoint(eta_r, c.stamp_to_sec(msg.header.stamp))
+        self._drain_log()
+
+    def on_velocity_setpoint(self, msg: TwistStamped) -> None:
+        """Body velocity command for a velocity law (the loop shapes and watches it)."""
+        try:
+            nu_r = frames.twist_to_nu(msg)
+        except ValueError as exc:
+            return self.refuse(VELOCITY_SETPOINT, f'{exc}; previous velocity setpoint kept')
+        try:
+            self.loop.on_velocity_setpoint(nu_r, c.stamp_to_sec(msg.header.stamp),
+                                           self.now_sec())
+        except Refused as exc:
+            self.refused_input(exc)
+            return
         self._drain_log()
 
     def on_bias(self, msg: WrenchStamped) -> None:
