@@ -350,10 +350,10 @@ def _jump(st, law):
 
 def test_dp_demo_switch_to_and_from_wohc_is_bumpless(demo):
     """In the running loop (``ros2 param set /dp_controller law ...``): pid -> wohc is pid's
-    own command at the first step; wohc -> pid, once the setpoint heading has been set to the
-    weather heading (the next law regulates to the setpoint's heading), jumps no more than
-    the switches from pid to lqr, fl_ned and backstepping do in the same environment (the
-    largest per-DOF jump relative to tau_max)."""
+    own command at the first step; wohc -> pid (the setpoint heading untouched: the reference
+    restarts at the vessel's heading and turns back to the setpoint within its limits) jumps
+    no more than the switches from pid to lqr, fl_ned and backstepping do in the same
+    environment (the largest per-DOF jump relative to tau_max)."""
     _, snap, _ = demo
     sc = load_scenario('dp_demo')
     pid = scenario_stack(sc, {'dp_controller': {'law': 'pid'}})
@@ -362,8 +362,8 @@ def test_dp_demo_switch_to_and_from_wohc_is_bumpless(demo):
     bound = np.max(list(others.values()), axis=0)
     to = _jump(pid, 'wohc')
     st = copy.deepcopy(snap)
-    st.send_setpoint([10.0, 10.0, st.dp.law.psi_ref], st.t)
     st.run(950.0)
+    assert abs(ssa(st.dp.law.psi_ref - st.dp.ref.setpoint[2])) > math.radians(10.0)
     back = _jump(st, 'pid')
     cap = np.asarray(st.dp.values['tau_max'])
     print('\nfirst-step tau jump of a law switch in dp_demo [X N, Y N, N N m]:')

@@ -282,6 +282,9 @@ class DPLaw:
     name = ''
     #: one line for the node's ``law`` description: ``<name> (<summary>)``
     summary = ''
+    #: True for a law that chooses the heading itself (wopc, wohc): the reference model's
+    #: heading restarts at the vessel's when another law takes over
+    owns_heading = False
     #: the node parameters the law is built from (:meth:`from_params`)
     PARAMS: tuple[ParamSpec, ...] = ()
 

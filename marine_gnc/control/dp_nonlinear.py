@@ -490,6 +490,8 @@ class WOPCLaw(DPLaw):
     """
 
     name = 'wopc'
+    #: steers the heading itself (into the weather); see DPControlLoop.apply
+    owns_heading = True
     summary = 'weather-optimal, 13.525'
     PARAMS = WOPC_PARAMS
     requires_bias = False

@@ -161,6 +161,8 @@ class WOHCLaw(PIDLaw):
     """
 
     name = 'wohc'
+    #: steers the heading itself (into the weather); see DPControlLoop.apply
+    owns_heading = True
     summary = 'weather-optimal heading, 13.3.10'
     PARAMS = WOHC_PARAMS
     requires_bias = True       # b_hat is fed forward and is part of the force estimate

@@ -92,6 +92,18 @@ class ReferenceModel3:
         self._a = np.zeros(3)
         self._r = eta.copy()                 # setpoint, unwrapped
 
+    def restart_dof(self, i: int, value: float) -> None:
+        """Restart DOF ``i`` at rest at ``value`` (the setpoint kept): the reference then
+        moves from there to the setpoint within its limits (a law that steered this DOF
+        itself hands it back)."""
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError(f'restart value must be finite, got {value}')
+        self._rf[i] = self._x[i] = value
+        self._v[i] = self._a[i] = 0.0
+        if i == self.heading_index:
+            self._r[i] = value + ssa(self._r[i] - value)
+
     def set_setpoint(self, r) -> None:
         """New setpoint r (heading in any wrap; the reference takes the shortest turn)."""
         r = _vec3('setpoint', r)

@@ -284,6 +284,11 @@ class DPControlLoop(Loop):
             self.law = new
             if new.name != old.name:
                 self.log.append(('info', f'control law switched from {old.name} to {new.name}'))
+            if (getattr(old, 'owns_heading', False) and not getattr(new, 'owns_heading', False)
+                    and self.eta is not None):
+                # wopc and wohc steer the heading themselves: the reference turns back to
+                # the setpoint heading from where the vessel points, within its limits
+                self.ref.restart_dof(2, float(self.eta[2]))
             if _is_velocity_law(new) and _is_velocity_law(old):
                 # the new design continues the velocity command where the old one was
                 new.nu_d, new.nu_d_dot = old.nu_d, old.nu_d_dot
