@@ -48,7 +48,7 @@ SLOW_MODULES = {
     'test_node_faults.py', 'test_dp_faults.py', 'test_package.py', 'test_bags.py',
     'test_rrd_node.py', 'test_los_node.py', 'test_autopilot_node.py', 'test_simulator_node.py',
     'test_craft_simulator.py', 'test_bad_input_processes.py', 'test_setpoint_cli.py',
-    'test_passive_observer_node.py', 'test_dp_fl_stack.py',
+    'test_passive_observer_node.py', 'test_dp_fl_stack.py', 'test_first_hour.py',
 }
 #: Single in-process tests that take seconds (long closed loops)
 SLOW_TESTS = (

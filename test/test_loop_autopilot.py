@@ -359,7 +359,10 @@ RECORDED = {
 @pytest.mark.parametrize('vessel,law', list(RECORDED))
 def test_loop_gives_the_commands_the_node_published_before_the_loop_core(vessel, law):
     n, digest, spots, refused = RECORDED[(vessel, law)]
-    loop = AutopilotLoop(vessel, {'vessel': vessel, 'law': law})
+    # the reference model of the recording given explicitly: CS2's defaults are now the
+    # S-path's (config/vessels/cybership2.yaml); explicit values give the same commands
+    ref = {s.name: s.default for s in ap.AutopilotReference.PARAMS}
+    loop = AutopilotLoop(vessel, {'vessel': vessel, 'law': law, **ref})
     out = run_events(loop, events(vessel))
     assert len(out) == n
     for i, (ns, rudder, last) in spots.items():
@@ -368,3 +371,56 @@ def test_loop_gives_the_commands_the_node_published_before_the_loop_core(vessel,
         assert (got[3][-1] if got[3] else got[2][-1]) == last
     assert hashlib.sha256(repr(out).encode()).hexdigest() == digest
     assert dict(loop.refused) == refused
+
+
+# ----------------------------------------------------------------------------- per craft, logs
+def test_craft_defaults_cs2_section_container_and_auv_unchanged(ship_design, auv_design):
+    """CS2 takes los_backstepping and the S-path reference limits from its YAML section;
+    the container ship and the AUV keep the spec defaults (their golden runs use them)."""
+    from marine_gnc.params import defaults
+    cs2 = load_craft('cybership2_nominal')
+    d = defaults(core.specs(ap.AutopilotDesign(cs2, 1.0, 'cybership2_nominal')))
+    assert (d['law'], d['reference.wn'], d['reference.r_max'], d['reference.a_max']) == \
+        ('los_backstepping', 1.0, 1.0, 1.0)
+    base = {s.name: s.default for s in ap.AutopilotReference.PARAMS}
+    for design in (ship_design, auv_design):
+        d = defaults(core.specs(design))
+        assert d['law'] == 'pid'
+        assert {k: d[k] for k in base} == base
+    loop, _ = _loop(ap.AutopilotDesign(cs2, 1.0, 'cybership2_nominal'))
+    assert loop.law.name == 'los_backstepping'
+    assert loop.ref._ref.wn[2] == 1.0
+    # an explicit value overrides (pid has no model of a thrust-and-rudder craft: refused)
+    loop, _ = _loop(ap.AutopilotDesign(cs2, 1.0, 'cybership2_nominal'), **{'reference.wn': 0.5})
+    assert loop.values['reference.wn'] == 0.5 and loop.ref._ref.wn[2] == 0.5
+    with pytest.raises(ConfigError, match='use law los_backstepping'):
+        _loop(ap.AutopilotDesign(cs2, 1.0, 'cybership2_nominal'), law='pid')
+
+
+def test_setpoint_logs_info_on_a_new_value_debug_for_a_stream(ship_design):
+    """INFO for a new value after a pause (a user's command); DEBUG for the same value again
+    and for every message of a 10 Hz guidance stream."""
+    loop, logs = _loop(ship_design)
+    logs.clear()
+    loop.on_heading(D(10.0), 1.0)
+    loop.on_heading(D(10.0), 2.0)                    # the same value (ros2 topic pub at 1 Hz)
+    loop.on_heading(D(30.0), 3.0)                    # a new value after a pause
+    for k in range(100):                             # 10 s of a 10 Hz LOS stream
+        loop.on_heading(D(31.0 + 0.1 * k), 10.0 + 0.1 * k)
+        loop.on_speed(7.0, 10.0 + 0.1 * k)
+    infos = [text for lv, text in logs if lv == 'info']
+    assert infos == ['heading setpoint 10.0 deg', 'heading setpoint 30.0 deg',
+                     'heading setpoint 31.0 deg', 'speed setpoint 7.00 m/s']
+    assert sum(lv == 'debug' for lv, _ in logs) == len(logs) - 4
+    assert loop.heading_sp == pytest.approx(D(40.9))
+    # a pause of 3 s keeps the stream (a guidance that stalled); one of 6 s ends it
+    logs.clear()
+    loop.on_heading(D(50.0), 23.0)
+    loop.on_heading(D(60.0), 29.5)
+    assert [lv for lv, _ in logs] == ['debug', 'info']
+    # lockstep far faster than real time: 1 s apart on the simulated clock, 10 ms on the
+    # wall clock: a stream
+    logs.clear()
+    for k in range(5):
+        loop.on_heading(D(70.0 + k), 100.0 + k, 5000.0 + 0.01 * k)
+    assert [lv for lv, _ in logs] == ['info'] + ['debug'] * 4

@@ -168,3 +168,72 @@ def test_live_parameters_validate_and_apply():
     out = g.apply({'waypoints': [0.0, 0.0, 0.0, 100.0]}, 0.2)
     assert g.route_source == 'parameter waypoints' and out.cross_track == -10.0
     assert set(GUIDANCE_KEYS) <= {s.name for s in PARAMS}
+
+
+# ----------------------------------------------------------------------------- per craft
+def test_craft_defaults_container_ship_bitwise_cs2_from_its_section_rule_for_others():
+    """vessel:=container_ship gives today's defaults exactly; CS2 its S-path section (one
+    ship length, enclosure, circle, approach_first, 0.1 m/s); a craft without a section the
+    rule 3 L / 3 L / 2 L, its service speed, sigma = U / 4."""
+    from marine_gnc.loops.guidance import LENGTH_RULE, guidance_specs
+    from marine_gnc.models.craft import load_craft
+    ship = guidance_specs('container_ship')
+    assert [(s.name, s.default) for s in ship] == [(s.name, s.default) for s in PARAMS]
+    cs2 = defaults(guidance_specs('cybership2_nominal'))
+    L = 1.255
+    assert {k: cs2[k] for k in ('method', 'lookahead', 'enclosure_radius',
+                                'acceptance_radius', 'switching', 'approach_first', 'speed',
+                                'ilos_sigma')} == \
+        {'method': 'enclosure', 'lookahead': L, 'enclosure_radius': L,
+         'acceptance_radius': L, 'switching': 'circle', 'approach_first': True,
+         'speed': 0.1, 'ilos_sigma': 0.025}
+    auv = load_craft('auv')
+    d = defaults(guidance_specs('auv'))
+    assert (d['lookahead'], d['enclosure_radius'], d['acceptance_radius']) == \
+        tuple(LENGTH_RULE[k] * auv.L for k in ('lookahead', 'enclosure_radius',
+                                               'acceptance_radius'))
+    assert d['speed'] == auv.service_speed and d['ilos_sigma'] == auv.service_speed / 4
+    assert d['method'] == 'lookahead' and d['approach_first'] is False
+
+
+def test_a_bad_defaults_section_is_refused_with_file_and_key(tmp_path):
+    from marine_gnc.config import ConfigError, load_yaml, resolve
+    from marine_gnc.loops.guidance import guidance_specs
+    import yaml
+    data = load_yaml(resolve('vessels', 'cybership2_nominal'))
+    for bad, key in (({'speed': -1.0}, 'defaults.los_guidance.speed'),
+                     ({'lookahed': 1.0}, 'defaults.los_guidance.lookahed'),
+                     ({'method': 3}, 'defaults.los_guidance.method'),
+                     ({'ship_lengths': {'speed': 1.0}},
+                      'defaults.los_guidance.ship_lengths.speed')):
+        data['defaults'] = {'los_guidance': bad}
+        path = tmp_path / 'craft.yaml'
+        path.write_text(yaml.safe_dump(data))
+        with pytest.raises(ConfigError) as err:
+            guidance_specs(str(path))
+        assert err.value.key == key and err.value.file == str(path)
+    with pytest.raises(ConfigError, match='no such file'):
+        guidance_specs('no_such_craft')
+
+
+def test_route_copies_are_ignored_repeats_after_the_window_are_not():
+    """A transient-local message arrives on both subscriptions: the copy is ignored, also
+    when another route came in between; the same route repeated at 1 Hz is one route; after
+    REPEAT_WINDOW (or once another route is the last) it is a new one."""
+    from marine_gnc.loops.guidance import PAIR_WINDOW, REPEAT_WINDOW
+    g = make()
+    logs = []
+    g.log = lambda level, text: logs.append((level, text))
+    assert not g.route_copy(b'A', 0.0)
+    assert g.route_copy(b'A', 0.01)                      # the other subscription's copy
+    assert not g.route_copy(b'B', 0.02)                  # A then B from one publisher ...
+    assert g.route_copy(b'A', 0.03) and g.route_copy(b'B', 0.04)   # ... and their copies
+    assert [lv for lv, _ in logs] == ['debug', 'debug', 'debug']
+    # B repeated at 1 Hz for 20 s: one route
+    assert all(g.route_copy(b'B', 1.0 + k) for k in range(20))
+    # A again: B is the last and A is older than PAIR_WINDOW: a new route
+    assert not g.route_copy(b'A', 21.0 + PAIR_WINDOW)
+    assert not g.route_copy(b'A', 21.0 + PAIR_WINDOW + REPEAT_WINDOW)   # after the window
+    nan = np.array([np.nan, 1.0]).tobytes()
+    assert not g.route_copy(nan, 100.0) and g.route_copy(nan, 100.1)
+    assert g.copies == 24

@@ -221,11 +221,13 @@ def _start(name, params, tmp, remap=()):
 @pytest.mark.skipif(not _autopilot_has_los_backstepping(),
                     reason='autopilot node has no los_backstepping law yet')
 def test_cs2_spath_across_processes(domain_id, tmp_path):
-    """simulator (CS2, lockstep) + autopilot (los_backstepping) + los_guidance: the S-path
-    route from a parameter, every waypoint in order, converged on the run-out."""
+    """simulator (CS2, lockstep, the book's initial state) + autopilot + los_guidance with
+    their CS2 defaults (``vessel`` only: los_backstepping, enclosure LOS, R = acceptance = L,
+    0.1 m/s; config/vessels/cybership2_nominal.yaml ``defaults``): the S-path route from a
+    parameter, every waypoint in order, converged on the run-out."""
     from marine_gnc.config import load_yaml, resolve
     s = load_yaml(resolve('scenarios', 'cs2_spath'))
-    x0, g = s['initial']['eta'], s['guidance']
+    x0 = s['initial']['eta']
     remap = ['state/odom:=ground_truth/odom']
     procs = [
         _start('simulator', {
@@ -233,14 +235,9 @@ def test_cs2_spath_across_processes(domain_id, tmp_path):
             'initial_speed': s['initial']['nu'][0], 'lockstep': True, 'paused': True,
             'real_time_factor': 1000.0, 'step_size': 0.05, 'control_period': 0.1},
             tmp_path),
-        _start('autopilot', {
-            'vessel': s['vessel'], 'law': 'los_backstepping', 'use_sim_time': True,
-            'reference.wn': 1.0, 'reference.r_max': 1.0, 'reference.a_max': 1.0},
-            tmp_path, remap),
+        _start('autopilot', {'vessel': s['vessel'], 'use_sim_time': True}, tmp_path, remap),
         _start('los_guidance', {
-            'method': g['method'], 'enclosure_radius': g['enclosure_radius'],
-            'acceptance_radius': g['acceptance_radius'], 'switching': g['switching'],
-            'approach_first': g['approach_first'], 'speed': s['speed'], 'use_sim_time': True,
+            'vessel': s['vessel'], 'use_sim_time': True,
             'waypoints': [float(v) for p in s['route'] for v in p]}, tmp_path, remap),
     ]
     p = Probe(domain_id, 'cs2_probe')

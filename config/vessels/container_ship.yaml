@@ -116,3 +116,12 @@ linear_d13:
       [0.0, 0.0004966, 0.0],
       [0.0, 0.0001468, 0.0]]
   b: [-0.002578, 0.0000855, 0.00126]
+# Defaults of the nodes for this craft (issue 15): what `vessel:=container_ship` alone gives
+# (marine_gnc/loops/craft_defaults.py); explicit parameters override them. The autopilot's
+# defaults are the container ship's already (its parameter table); los_guidance takes the
+# length rule of marine_gnc/loops/guidance.py: lookahead and enclosing circle 3 L = 525 m,
+# circle of acceptance 2 L = 350 m (config/scenarios/container_route.yaml, issue 3).
+defaults:
+  los_guidance:
+    speed: 7.0                  # u_d (m/s) of container_route.yaml (service speed 7.3 m/s);
+                                # ilos_sigma = speed / 4 = 1.75 m/s

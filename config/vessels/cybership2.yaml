@@ -65,3 +65,21 @@ propulsion:
   min_thrust: -1.0        # N, assumed: reversing gives about half the forward thrust
   max_rate: 4.0           # N/s, assumed
   time_constant: 0.1      # s, first-order shaft/thrust lag, assumed
+# Defaults of the nodes for this craft (issue 15), as for cybership2_nominal.yaml: the S-path
+# experiment of [H] Section 13.3.12 (config/scenarios/cs2_spath.yaml) on the same craft;
+# explicit parameters override them.
+defaults:
+  los_guidance:
+    method: enclosure           # enclosure-based LOS (13.536) [H 13.3.12]
+    ship_lengths:               # in ship lengths L = main.L
+      enclosure_radius: 1.0     # "the ship enclosing circle ... one ship length" [H 13.3.12]
+      acceptance_radius: 1.0    # "the radius of acceptance ... one ship length" [H 13.3.12]
+      lookahead: 1.0            # Delta of lookahead / ILOS, assumed: one length (cs2_spath)
+    switching: circle           # circle of acceptance only [H 13.3.12]
+    approach_first: true        # first leg from the craft to wpt1, assumed (cs2_spath)
+    speed: 0.1                  # u_d (m/s) [H 13.3.12]; ilos_sigma = speed / 4 = 0.025 m/s
+  autopilot:
+    law: los_backstepping       # Theorem 13.2, the controller of the experiment [H 13.3.12]
+    reference.wn: 1.0           # rad/s, assumed: 1 / T with T = 1 s of cs2_spath.yaml
+    reference.r_max: 1.0        # rad/s, assumed: not limiting
+    reference.a_max: 1.0        # rad/s^2, assumed: not limiting

@@ -39,6 +39,46 @@ AUTOPILOT_DEPTH = 'autopilot/depth'
 
 #: step assumed for the first IMU message (no previous stamp), s
 FIRST_DT = 0.1
+#: setpoints on one topic less than this apart (s, on the node clock or the wall clock)
+#: start a stream (a guidance node publishing at its rate, 10 Hz): each is logged at DEBUG
+STREAM_START = 0.5
+#: a gap longer than this (s, on both clocks) ends the stream: a setpoint after it
+#: (``ros2 topic pub``, once or at its 1 Hz) is logged at INFO when its value is new
+STREAM_END = 5.0
+
+
+class SetpointLog:
+    """Which level a setpoint is logged at: INFO for a new value outside a stream (a change
+    of state a user made), DEBUG for a repeated value and for each setpoint of a stream.
+
+    A stream starts with two setpoints less than :data:`STREAM_START` apart and ends with a
+    gap of more than :data:`STREAM_END`. A gap counts on the shorter of the node clock
+    (simulated time runs slower than the wall clock at a real-time factor below 1) and the
+    wall clock (a lockstep run far faster than real time receives a guidance's setpoints in
+    bursts on the simulated clock).
+    """
+
+    def __init__(self):
+        self.value: float | None = None
+        self.times: tuple[float | None, float | None] | None = None
+        self.stream = False
+
+    def level(self, value: float, now: float | None, wall: float | None) -> str:
+        """``info`` or ``debug`` for ``value`` received at node-clock ``now`` and wall-clock
+        ``wall`` (s, monotonic; either None when unknown)."""
+        gaps = [] if self.times is None else [
+            t - t0 for t, t0 in zip((now, wall), self.times)
+            if t is not None and t0 is not None and t - t0 >= 0.0]
+        gap = min(gaps) if gaps else None
+        if gap is not None:
+            if self.stream and gap > STREAM_END:
+                self.stream = False
+            elif gap < STREAM_START:
+                self.stream = True
+        new = self.value is None or value != self.value
+        self.value, self.times = value, (now, wall)
+        return 'info' if new and not self.stream else 'debug'
+
 
 # --------------------------------------------------------------------------- parameters
 VESSEL = ParamSpec('vessel', 'container_ship', 'craft file in config/vessels/ (a '
@@ -82,12 +122,40 @@ def load_autopilot_craft(vessel: str):
         raise ConfigError('<parameters>', 'vessel', f'not a craft: {exc}') from exc
 
 
-def base_specs(craft) -> list[ParamSpec]:
+def craft_section(vessel: str | None) -> tuple[str, dict]:
+    """(vessel YAML path, ``defaults.autopilot`` of it): the craft's own defaults of the
+    autopilot's parameters, e.g. the law and the reference model's rate and acceleration
+    limits (each with its source in the file). Empty for a craft without a file or
+    section: the defaults of the specs (the container ship's) hold."""
+    from marine_gnc.loops.craft_defaults import node_section
+    from marine_gnc.config import resolve
+    if not vessel:
+        return '', {}
+    try:
+        resolve('vessels', vessel)
+    except ConfigError:
+        return '', {}       # a craft built in code: no file
+    return node_section(vessel, 'autopilot')
+
+
+def _craft_defaults(specs_: list[ParamSpec], vessel: str | None) -> list[ParamSpec]:
+    """``specs_`` with the defaults of ``defaults.autopilot`` of ``vessel`` that belong to
+    them (the others are checked by :func:`specs`)."""
+    from marine_gnc.loops.craft_defaults import with_defaults
+    path, sec = craft_section(vessel)
+    names = {s.name for s in specs_}
+    return with_defaults(specs_, {k: v for k, v in sec.items() if k in names}, path,
+                         'defaults.autopilot')
+
+
+def base_specs(craft, vessel: str | None = None) -> list[ParamSpec]:
     """The parameters declared before the control model is identified (in declaration
-    order): ``law`` .. ``design_speed`` (the speed of the identification)."""
-    return [LAW, ENABLED, STATE_TIMEOUT, WATCHDOG_PERIOD,
-            ParamSpec('design_speed', service_speed(craft), 'speed the control model is '
-                      'identified at (m/s)', 'm/s', lo=0.1, hi=30.0, read_only=True)]
+    order): ``law`` .. ``design_speed`` (the speed of the identification), with the
+    defaults of craft file ``vessel`` (:func:`craft_section`)."""
+    return _craft_defaults(
+        [LAW, ENABLED, STATE_TIMEOUT, WATCHDOG_PERIOD,
+         ParamSpec('design_speed', service_speed(craft), 'speed the control model is '
+                   'identified at (m/s)', 'm/s', lo=0.1, hi=30.0, read_only=True)], vessel)
 
 
 def design_specs(design: AutopilotDesign) -> list[ParamSpec]:
@@ -107,12 +175,22 @@ def design_specs(design: AutopilotDesign) -> list[ParamSpec]:
     out += list(AutopilotReference.PARAMS) + list(SPEED_PARAMS)
     if design.i_plane is not None:
         out += list(DEPTH_LAWS[DEPTH_LAW].PARAMS) + [MAX_DEPTH]
-    return out
+    return _craft_defaults(out, design.vessel_name)
 
 
 def specs(design: AutopilotDesign) -> list[ParamSpec]:
-    """Every parameter of the autopilot of ``design`` (``vessel`` first), declaration order."""
-    return [VESSEL] + base_specs(design.craft) + design_specs(design)
+    """Every parameter of the autopilot of ``design`` (``vessel`` first), declaration order.
+
+    Raises
+    ------
+    ConfigError
+        A ``defaults.autopilot`` entry of the craft file that is no parameter of it.
+    """
+    from marine_gnc.loops.craft_defaults import with_defaults
+    out = [VESSEL] + base_specs(design.craft, design.vessel_name) + design_specs(design)
+    path, sec = craft_section(design.vessel_name)
+    with_defaults(out, sec, path, 'defaults.autopilot')     # refuses an unknown name
+    return out
 
 
 # --------------------------------------------------------------------------- output
@@ -157,8 +235,8 @@ class AutopilotLoop(Loop):
     values : dict
         Parameter values by name (:func:`specs`); missing ones take their defaults.
     log : callable, optional
-        ``log(level, text)`` with level ``info``, ``warning`` or ``error`` (the node's
-        logger); also settable as the attribute ``log``.
+        ``log(level, text)`` with level ``debug``, ``info``, ``warning`` or ``error``
+        (the node's logger); also settable as the attribute ``log``.
 
     Raises
     ------
@@ -243,6 +321,8 @@ class AutopilotLoop(Loop):
         self.psi_d = None
         self.last_error = ''
         self._candidate = None
+        self._setpoint_log = {t: SetpointLog()
+                              for t in (AUTOPILOT_HEADING, AUTOPILOT_SPEED, AUTOPILOT_DEPTH)}
         model = '' if self.model is None else (
             f'K = {self.model.K:.4g} 1/s, T = {self.model.T:.4g} s, '
             f'n3 = {self.model.n3:.4g} s^2; ')
@@ -312,9 +392,11 @@ class AutopilotLoop(Loop):
             self.speed.ki = float(self.values['speed.ki'])
 
     # ------------------------------------------------------------------ setpoints
-    def on_heading(self, psi_d: float, now: float | None = None) -> None:
-        """Heading setpoint (rad), wrapped; the reference model smooths the step.
-        ``now`` is not needed by the decision. Refused (counted): NaN/Inf."""
+    def on_heading(self, psi_d: float, now: float | None = None,
+                   wall: float | None = None) -> None:
+        """Heading setpoint (rad), wrapped; the reference model smooths the step. ``now``
+        (node clock) and ``wall`` (a monotonic clock, s) only choose the log level
+        (:class:`SetpointLog`). Refused (counted): NaN/Inf."""
         v = psi_d
         if not math.isfinite(v):
             raise self.refuse(AUTOPILOT_HEADING, f'non-finite heading {v}; previous '
@@ -322,21 +404,25 @@ class AutopilotLoop(Loop):
         self.heading_sp = ssa(v)
         if self.started:
             self.ref.set_setpoint(self.heading_sp)
-        self.log('info', f'heading setpoint {math.degrees(self.heading_sp):.1f} deg')
+        self._note(AUTOPILOT_HEADING, self.heading_sp, now, wall,
+                   f'heading setpoint {math.degrees(self.heading_sp):.1f} deg')
 
-    def on_speed(self, u_d: float, now: float | None = None) -> None:
-        """Surge speed setpoint (m/s) in [0, ``max_speed``]; else refused (counted)."""
+    def on_speed(self, u_d: float, now: float | None = None,
+                 wall: float | None = None) -> None:
+        """Surge speed setpoint (m/s) in [0, ``max_speed``]; else refused (counted).
+        ``now``, ``wall``: as :meth:`on_heading`."""
         v = u_d
         vmax = float(self.values['max_speed'])
         if not math.isfinite(v) or v < 0.0 or v > vmax:
             raise self.refuse(AUTOPILOT_SPEED, f'speed {v} outside [0, {vmax:.2f}] m/s; '
                               'previous setpoint kept')
         self.speed_sp = float(v)
-        self.log('info', f'speed setpoint {v:.2f} m/s')
+        self._note(AUTOPILOT_SPEED, self.speed_sp, now, wall, f'speed setpoint {v:.2f} m/s')
 
-    def on_depth(self, z_d: float, now: float | None = None) -> None:
+    def on_depth(self, z_d: float, now: float | None = None,
+                 wall: float | None = None) -> None:
         """Depth setpoint (m, positive down) in [0, ``max_depth``] for a craft with stern
-        planes; else refused (counted)."""
+        planes; else refused (counted). ``now``, ``wall``: as :meth:`on_heading`."""
         if self.depth_ctrl is None:
             raise self.refuse(AUTOPILOT_DEPTH, f'no depth mode for {self.vessel_name} '
                               '(no stern planes)')
@@ -346,7 +432,13 @@ class AutopilotLoop(Loop):
             raise self.refuse(AUTOPILOT_DEPTH, f'depth {v} outside [0, {vmax:.1f}] m; '
                               'previous setpoint kept')
         self.depth_sp = float(v)
-        self.log('info', f'depth setpoint {v:.2f} m')
+        self._note(AUTOPILOT_DEPTH, self.depth_sp, now, wall, f'depth setpoint {v:.2f} m')
+
+    def _note(self, topic: str, value: float, now: float | None, wall: float | None,
+              text: str) -> None:
+        """Log a setpoint at the level :class:`SetpointLog` gives (INFO: a new value a user
+        set; DEBUG: a repeat, or one setpoint of a guidance stream)."""
+        self.log(self._setpoint_log[topic].level(value, now, wall), text)
 
     # ------------------------------------------------------------------ inputs
     def on_state(self, t: float, nu: np.ndarray, z: float, w: float,

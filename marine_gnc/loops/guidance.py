@@ -5,8 +5,10 @@ here: which route is followed (replacement, ``approach_first``, waiting for the 
 refusals), one guidance step per accepted state with the lookahead (10.57)-(10.58),
 enclosure (13.536) or integral LOS law and waypoint switching by circle of acceptance and
 along-track distance (:class:`marine_gnc.guidance.los.LosGuidance`), the ``state_timeout``
-watchdog (re-publish the last heading and speed, ERROR) and the ``/diagnostics`` status.
-The node converts messages and publishes what this loop returns.
+watchdog (re-publish the last heading and speed, ERROR), which route message is a copy of
+one already handled (:meth:`GuidanceLoop.route_copy`) and the ``/diagnostics`` status. The
+defaults of the parameters come from the craft (:func:`guidance_specs`). The node converts
+messages and publishes what this loop returns.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import Callable
 
 import numpy as np
 
+from marine_gnc.config import ConfigError
 from marine_gnc.guidance.los import METHODS, SWITCHING, LosGuidance, LosOutput, clean_route
 from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Refused, Status
 from marine_gnc.params import ParamSpec
@@ -53,8 +56,9 @@ def waypoints_param(v) -> np.ndarray | None:
     return np.asarray([float(x) for x in v]).reshape(-1, 2)
 
 
-#: The node's parameters except ``waypoints`` (declared with dynamic typing by the node),
-#: defaults for the container ship of issue 3 (L = 175 m), in declaration order.
+#: The node's parameters except ``vessel`` and ``waypoints`` (declared with dynamic typing
+#: by the node), defaults for the container ship of issue 3 (L = 175 m), in declaration
+#: order; :func:`guidance_specs` gives them with the defaults of another craft.
 PARAMS = (
     ParamSpec('method', 'lookahead', 'steering law: lookahead, enclosure (13.536) or ilos',
               choices=METHODS),
@@ -81,6 +85,74 @@ PARAMS = (
     ParamSpec('watchdog_period', 0.5, 'watchdog tick (s)', 's', lo=0.01, hi=10.0,
               read_only=True),
 )
+
+
+VESSEL = ParamSpec('vessel', 'container_ship', 'craft file in config/vessels/ whose length, '
+                   'service speed and defaults section give the defaults of the other '
+                   'parameters', read_only=True)
+
+#: Rule for a craft whose YAML gives no ``defaults.los_guidance.ship_lengths`` entry: the
+#: length parameters in ship lengths L. The lookahead Delta = 3 L and the circle of
+#: acceptance 2 L are those of the container-ship route (issue 3,
+#: config/scenarios/container_route.yaml); two ship lengths is the usual circle of
+#: acceptance (Fossen Section 10.3.2). The enclosing circle R takes the lookahead.
+LENGTH_RULE = {'lookahead': 3.0, 'enclosure_radius': 3.0, 'acceptance_radius': 2.0}
+#: ILOS gain sigma = U / 4 (critically damped ILOS error dynamics, as in the scenarios)
+SIGMA_PER_SPEED = 0.25
+
+
+def craft_guidance_defaults(vessel: str) -> tuple[str, dict]:
+    """(vessel YAML path, {parameter: default}) of ``vessel``: its ``defaults.los_guidance``
+    section, the length rule :data:`LENGTH_RULE` times its length ``main.L`` for every
+    length it does not give in ``ship_lengths``, ``speed`` = its service speed (1 m/s when
+    it has none) and ``ilos_sigma`` = speed / 4 unless given."""
+    from marine_gnc.loops.craft_defaults import SHIP_LENGTHS, craft_length, node_section
+    path, sec = node_section(vessel, 'los_guidance')
+    sec = dict(sec)
+    L = craft_length(vessel)
+    lengths = dict(LENGTH_RULE)
+    given = sec.pop(SHIP_LENGTHS, None) or {}
+    if not isinstance(given, dict):
+        raise ConfigError(path, f'defaults.los_guidance.{SHIP_LENGTHS}',
+                          'must map length parameters to ship lengths')
+    for name, n in given.items():
+        if name not in LENGTH_RULE:
+            raise ConfigError(path, f'defaults.los_guidance.{SHIP_LENGTHS}.{name}',
+                              f'not a length parameter ({", ".join(LENGTH_RULE)})')
+        if isinstance(n, bool) or not isinstance(n, (int, float)) or not n > 0:
+            raise ConfigError(path, f'defaults.los_guidance.{SHIP_LENGTHS}.{name}',
+                              f'must be a number of ship lengths > 0, got {n!r}')
+        lengths[name] = float(n)
+    out = {name: n * L for name, n in lengths.items()}
+    if 'speed' not in sec:
+        sec['speed'] = _service_speed(vessel)
+    out.update(sec)
+    speed = out['speed']
+    if 'ilos_sigma' not in out and isinstance(speed, (int, float)) and speed >= 0:
+        out['ilos_sigma'] = SIGMA_PER_SPEED * float(speed)   # (a bad speed: refused below)
+    return path, out
+
+
+def _service_speed(vessel: str) -> float:
+    """The craft's service speed (m/s): 1 m/s for a craft without one, as the simulator
+    and the autopilot assume."""
+    from marine_gnc.models.craft import is_craft_config, load_craft
+    if not is_craft_config(vessel):
+        return 1.0
+    return float(getattr(load_craft(vessel), 'service_speed', 1.0))
+
+
+def guidance_specs(vessel: str) -> list[ParamSpec]:
+    """:data:`PARAMS` with the defaults of craft ``vessel`` (:func:`craft_guidance_defaults`).
+
+    Raises
+    ------
+    ConfigError
+        No such vessel, or a bad ``defaults.los_guidance`` entry (file and key named).
+    """
+    from marine_gnc.loops.craft_defaults import with_defaults
+    path, values = craft_guidance_defaults(vessel)
+    return with_defaults(PARAMS, values, path, 'defaults.los_guidance')
 
 
 def build_guidance(v: dict) -> LosGuidance:
@@ -130,6 +202,14 @@ def _quiet(level: str, text: str) -> None:
     pass
 
 
+#: a route equal to the last one received on the topic less than this (s, shell's wall
+#: clock) before it is a copy: a publisher repeating it (``ros2 topic pub`` at 1 Hz)
+REPEAT_WINDOW = 5.0
+#: a route equal to any route received less than this (s) before it is a copy: a
+#: transient-local publisher's message arrives on both subscriptions of the node
+PAIR_WINDOW = 1.0
+
+
 class GuidanceLoop(Loop):
     """LOS guidance along a route (Fossen Section 10.3.2, (13.536)) with its watchdog.
 
@@ -142,8 +222,8 @@ class GuidanceLoop(Loop):
     Attributes
     ----------
     log : callable
-        ``log(level, text)`` with level ``info``, ``warning`` or ``error``; the node sets
-        its logger here.
+        ``log(level, text)`` with level ``debug``, ``info``, ``warning`` or ``error``;
+        the node sets its logger here.
     guidance : LosGuidance
         The steering law with the active route.
 
@@ -167,6 +247,8 @@ class GuidanceLoop(Loop):
         self.stale = False
         self.out: LosOutput | None = None
         self.heading = None         # last published heading (rad)
+        self._received: list = []   # (content, wall time) of recent topic routes
+        self.copies = 0             # topic routes ignored as copies
 
     # ------------------------------------------------------------------ parameters
     def validate(self, values: dict) -> str | None:
@@ -199,6 +281,30 @@ class GuidanceLoop(Loop):
         return None
 
     # ------------------------------------------------------------------ route
+    def route_copy(self, content, t_wall: float) -> bool:
+        """True when a route from the topic with ``content`` (any comparable value: frames
+        and coordinates as the message had them, NaN included) received at ``t_wall``
+        (s, a monotonic clock) is a copy of one already handled, to be ignored: equal to
+        the last route received less than :data:`REPEAT_WINDOW` before it, or to any
+        received less than :data:`PAIR_WINDOW` before it. Counts and logs (DEBUG) copies.
+        """
+        recent = [(c, t) for c, t in self._received if t_wall - t < REPEAT_WINDOW]
+        copy = bool(recent) and (
+            recent[-1][0] == content or
+            any(c == content and t_wall - t < PAIR_WINDOW for c, t in recent))
+        if copy:
+            # a copy refreshes the time of its original (in place: which route came last
+            # stays), so a publisher repeating the route keeps it a copy
+            i = max(k for k, (c, _) in enumerate(recent) if c == content)
+            recent[i] = (content, t_wall)
+            self.copies += 1
+            self.log('debug', f'{WAYPOINTS}: the same route again (copy {self.copies}): '
+                     'ignored')
+        else:
+            recent.append((content, t_wall))
+        self._received = recent
+        return copy
+
     def refuse_route(self, reason: str) -> Refused:
         """Count a refused route (kept: the current one) and return the exception."""
         self.last_error = f'route refused: {reason}'

@@ -37,6 +37,11 @@ Behaviour
       held) once per ``watchdog_period`` and ERROR on /diagnostics.
     - NaN/Inf or out-of-range setpoints and inputs are refused (throttled log, counted); the
       previous value is kept.
+    - A new setpoint value is logged at INFO; a repeated one, and each setpoint of a stream
+      (a guidance at 10 Hz: setpoints less than 0.5 s apart, until a 5 s gap), at DEBUG.
+    - Defaults per craft: the ``defaults.autopilot`` section of the vessel YAML (CyberShip
+      II: ``los_backstepping`` and the reference limits of its S-path); without one, the
+      defaults of the parameter table.
 
 Every decision is made by :class:`marine_gnc.loops.autopilot.AutopilotLoop`; this node
 declares its parameters (the laws' from :data:`marine_gnc.control.autopilot.HEADING_LAWS`),
@@ -44,6 +49,8 @@ converts messages and publishes what the loop returns.
 """
 
 from __future__ import annotations
+
+import time
 
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
@@ -68,7 +75,7 @@ class Autopilot(c.GncNode):
         super().__init__('autopilot', **kwargs)
         self.vessel_name = self.declare_spec(core.VESSEL)
         craft = core.load_autopilot_craft(self.vessel_name)
-        values = self.declare_specs(core.base_specs(craft))
+        values = self.declare_specs(core.base_specs(craft, self.vessel_name))
         self.watchdog_period = values['watchdog_period']
         # the control model is identified here once: the laws' defaults depend on it
         design = AutopilotDesign(craft, values['design_speed'], self.vessel_name)
@@ -123,15 +130,15 @@ class Autopilot(c.GncNode):
     # ------------------------------------------------------------------ setpoints
     def on_heading(self, msg: Float64) -> None:
         """Heading setpoint (rad), wrapped; the reference model smooths the step."""
-        self._run(self.loop.on_heading, msg.data, self.now_sec())
+        self._run(self.loop.on_heading, msg.data, self.now_sec(), time.monotonic())
 
     def on_speed(self, msg: Float64) -> None:
         """Surge speed setpoint (m/s)."""
-        self._run(self.loop.on_speed, msg.data, self.now_sec())
+        self._run(self.loop.on_speed, msg.data, self.now_sec(), time.monotonic())
 
     def on_depth(self, msg: Float64) -> None:
         """Depth setpoint (m, positive down) for a craft with stern planes."""
-        self._run(self.loop.on_depth, msg.data, self.now_sec())
+        self._run(self.loop.on_depth, msg.data, self.now_sec(), time.monotonic())
 
     # ------------------------------------------------------------------ inputs
     def on_odom(self, msg: Odometry) -> None:

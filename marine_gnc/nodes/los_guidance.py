@@ -3,9 +3,13 @@
 
 Subscribes
     ``state/odom`` (nav_msgs/Odometry, reliable): one guidance step per accepted state.
-    ``guidance/waypoints`` (nav_msgs/Path, reliable + transient local): the route, poses in
-    ``map_ned`` (x North, y East; an ENU frame id such as ``map`` is converted). A new route
-    replaces the old one atomically and restarts at its first leg.
+    ``guidance/waypoints`` (nav_msgs/Path): the route, poses in ``map_ned`` (x North, y
+    East; an ENU frame id such as ``map`` is converted). Two subscriptions, reliable +
+    transient local (a latched route published before the node started) and reliable +
+    volatile (``ros2 topic pub`` with its default QoS, a planner's default publisher), so
+    any reliable publisher is heard; the copy a transient-local message gives on both, and
+    the same route repeated within 5 s, are ignored. A new route replaces the old one
+    atomically and restarts at its first leg.
 Publishes (reliable, on every accepted state once a route is active)
     ``autopilot/heading`` (std_msgs/Float64, rad from North, clockwise): the LOS course
     chi_d used as heading setpoint (the ILOS integral absorbs the crab angle).
@@ -33,30 +37,40 @@ Behaviour
       re-published every ``watchdog_period`` s, so the autopilot holds it, and
       ``/diagnostics`` reports ERROR until state returns.
     - NaN/Inf or out-of-order states are refused (throttled log, counted).
+    - INFO on changes of state only (a new route, a waypoint reached, state lost and back);
+      a copy of a route at DEBUG.
     - Every parameter except ``watchdog_period`` can be changed live; invalid values are
       refused with the reason (``lookahead``, ``enclosure_radius``, ``acceptance_radius`` > 0).
 
 Every decision is made by :class:`marine_gnc.loops.guidance.GuidanceLoop`; this node declares
 the parameters, converts the messages, calls the loop and publishes what it returns.
 
-Parameters (defaults for the container ship of issue 3, L = 175 m): ``waypoints`` [] (flat
-[N1, E1, N2, E2, ...] m, a route from YAML), ``method`` lookahead (lookahead | enclosure |
-ilos), ``lookahead`` 525 m (3 L), ``enclosure_radius`` 525 m, ``acceptance_radius`` 350 m
-(2 L), ``switching`` both (circle | along_track | both), ``along_track_margin`` 0 m,
-``ilos_sigma`` 1.75 m/s (U/4), ``speed`` 7.0 m/s, ``approach_first`` false,
-``state_timeout`` 2.0 s, ``watchdog_period`` 0.5 s (read-only).
+Parameters: ``vessel`` (read-only, default container_ship) selects the craft whose file
+gives the defaults (:func:`marine_gnc.loops.guidance.guidance_specs`): its
+``defaults.los_guidance`` section, else ``lookahead`` and ``enclosure_radius`` 3 L,
+``acceptance_radius`` 2 L, ``speed`` its service speed, ``ilos_sigma`` speed / 4. For the
+container ship (L = 175 m): ``method`` lookahead (lookahead | enclosure | ilos),
+``lookahead`` 525 m, ``enclosure_radius`` 525 m, ``acceptance_radius`` 350 m, ``switching``
+both (circle | along_track | both), ``along_track_margin`` 0 m, ``ilos_sigma`` 1.75 m/s,
+``speed`` 7.0 m/s, ``approach_first`` false; for CyberShip II (L = 1.255 m) the S-path of
+Section 13.3.12: enclosure, R = acceptance = L, switching circle, approach_first, 0.1 m/s.
+Further ``waypoints`` [] (flat [N1, E1, N2, E2, ...] m, a route from YAML),
+``state_timeout`` 2.0 s, ``watchdog_period`` 0.5 s (read-only). Explicit values override.
 """
 
 from __future__ import annotations
 
+import time
+
 from nav_msgs.msg import Odometry, Path
 import numpy as np
+from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import Float64, Int32
 
 from marine_gnc.config import ConfigError
 from marine_gnc.loops.base import Refused
-from marine_gnc.loops.guidance import (PARAMS, GuidanceLoop, GuidanceOutput, flat_route,
-                                       waypoints_param)
+from marine_gnc.loops.guidance import (VESSEL, GuidanceLoop, GuidanceOutput, flat_route,
+                                       guidance_specs, waypoints_param)
 from marine_gnc.nodes import common as c
 
 ALONG_TRACK_ERROR = 'guidance/along_track_error'
@@ -84,6 +98,15 @@ def path_to_waypoints(msg: Path) -> np.ndarray:
     return out
 
 
+def route_content(msg: Path) -> bytes:
+    """The content of a route message as bytes (frames and coordinates; the stamps left
+    out), to recognize a copy."""
+    pts = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                    for p in msg.poses], dtype=float).reshape(-1, 3)
+    frames = '\0'.join([msg.header.frame_id] + [p.header.frame_id for p in msg.poses])
+    return frames.encode() + b'\0' + pts.tobytes()
+
+
 @c.loop_views('guidance')
 class LosGuidanceNode(c.GncNode):
     """The LOS guidance node (a shell around :class:`GuidanceLoop`); see the module
@@ -91,8 +114,9 @@ class LosGuidanceNode(c.GncNode):
 
     def __init__(self, **kwargs):
         super().__init__('los_guidance', **kwargs)
+        self.vessel_name = self.declare_spec(VESSEL)
         self.declare_route_param()
-        values = self.declare_specs(PARAMS)
+        values = self.declare_specs(guidance_specs(self.vessel_name))
         self.watchdog_period = values['watchdog_period']
         values['waypoints'] = self.p('waypoints')
         try:
@@ -109,7 +133,12 @@ class LosGuidanceNode(c.GncNode):
         self.pub_ate = self.create_publisher(Float64, ALONG_TRACK_ERROR, q)
         self.pub_leg = self.create_publisher(Int32, ACTIVE_LEG, q)
         self.create_subscription(Odometry, c.STATE_ODOM, self.on_state, q)
-        self.create_subscription(Path, c.WAYPOINTS, self.on_route, c.LATCHED_QOS)
+        # transient local: a latched route; volatile: any reliable publisher (a volatile
+        # one cannot match the first, which then says so at DEBUG only: the second hears it)
+        quiet = SubscriptionEventCallbacks(incompatible_qos=self.on_incompatible_route_qos)
+        self.create_subscription(Path, c.WAYPOINTS, self.on_route, c.LATCHED_QOS,
+                                 event_callbacks=quiet)
+        self.create_subscription(Path, c.WAYPOINTS, self.on_route, c.RELIABLE_QOS)
         self.create_timer(self.watchdog_period, self.on_watchdog)
         wp = waypoints_param(self.p('waypoints'))
         if wp is not None:
@@ -160,7 +189,10 @@ class LosGuidanceNode(c.GncNode):
 
     # ------------------------------------------------------------------ inputs
     def on_route(self, msg: Path) -> None:
-        """A new route on guidance/waypoints (refused routes leave the current one)."""
+        """A new route on guidance/waypoints (refused routes leave the current one; a copy
+        of one already handled is ignored)."""
+        if self.loop.route_copy(route_content(msg), time.monotonic()):
+            return
         try:
             wp = path_to_waypoints(msg)
         except ValueError as exc:
@@ -175,6 +207,12 @@ class LosGuidanceNode(c.GncNode):
             return self.refuse(c.STATE_ODOM, str(exc))
         self._run(self.loop.on_state, eta, nu, c.stamp_to_sec(msg.header.stamp),
                   self.now_sec())
+
+    def on_incompatible_route_qos(self, event) -> None:
+        """A volatile publisher seen by the transient-local subscription (expected)."""
+        self.get_logger().debug(f'{c.WAYPOINTS}: a publisher without transient local '
+                                'durability; its routes come through the volatile '
+                                'subscription')
 
     def on_watchdog(self) -> None:
         """State lost: re-publish the last heading so the autopilot holds it."""
