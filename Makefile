@@ -44,7 +44,7 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	PYTHONPATH=$(CURDIR)$${PYTHONPATH:+:$$PYTHONPATH} \
-		$(PY) -m marine_gnc.nodes.scenario dp_demo --output runs/dp_demo
+		$(PY) -m marine_gnc.nodes.scenario dp_demo --composed --output runs/dp_demo
 
 lint: $(STAMP)
 	$(PY) -m flake8 --max-line-length 99 $(wildcard $(LINT_PATHS))

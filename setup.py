@@ -22,6 +22,7 @@ EXECUTABLES = [
     'analyze',
     'bag_recover',
     'scenario',
+    'stack',
     'setpoint',
     'campaign',
     'capability',

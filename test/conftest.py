@@ -49,6 +49,7 @@ SLOW_MODULES = {
     'test_rrd_node.py', 'test_los_node.py', 'test_autopilot_node.py', 'test_simulator_node.py',
     'test_craft_simulator.py', 'test_bad_input_processes.py', 'test_setpoint_cli.py',
     'test_passive_observer_node.py', 'test_dp_fl_stack.py', 'test_first_hour.py',
+    'test_stack.py',
 }
 #: Single in-process tests that take seconds (long closed loops)
 SLOW_TESTS = (

@@ -27,7 +27,7 @@ PYVER = f'python{sys.version_info.major}.{sys.version_info.minor}'
 # is a node that must start with no arguments. A node needing arguments goes into NODE_ARGS.
 CLI_TOOLS = {'scenario': ['--help'], 'setpoint': ['--help'], 'analyze': ['--help'],
              'campaign': ['--help'], 'capability': ['--help'],
-             'capability_l3': ['--help'], 'bag_recover': ['--help']}
+             'capability_l3': ['--help'], 'bag_recover': ['--help'], 'stack': ['--help']}
 # without an output the recorder would write bag_<time> into the working directory
 NODE_ARGS: dict = {'bag_recorder': ['--ros-args', '-p', 'output:=' + os.path.join(
     tempfile.gettempdir(), f'marine_gnc_pkg_bag_{os.getpid()}')],

@@ -25,6 +25,7 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
@@ -453,6 +454,18 @@ def make_executor(context=None):
     return SingleThreadedExecutor(context=context)
 
 
+def build_node(node_factory: Callable[[], Node]) -> Node:
+    """``node_factory()``, a parameter rclpy refuses at start-up (a value out of its
+    range, of the wrong type, refused by a validator) raised as a :class:`ConfigError`,
+    so that the executable prints one line naming it and exits 2 instead of a traceback."""
+    try:
+        return node_factory()
+    except ParameterException as exc:
+        # rclpy's text is '<what>: <parameter name(s)>'
+        text, _, name = ' '.join(str(exc).split()).rpartition(': ')
+        raise ConfigError('<parameters>', name, text or name) from exc
+
+
 def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Init rclpy, spin one node until SIGINT/SIGTERM, shut down cleanly; return exit code.
 
@@ -463,7 +476,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     node = None
     code = 0
     try:
-        node = node_factory()
+        node = build_node(node_factory)
         executor = make_executor()
         executor.add_node(node)
         # spin_once with a timeout: the Python signal handler runs between calls

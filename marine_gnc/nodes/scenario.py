@@ -1,15 +1,19 @@
 """``scenario``: run a scenario YAML with every node in its own OS process, in sim time.
 
     scenario dp_demo --output runs/dp_demo [--set dp_controller.law=lqr] [--duration 600]
+    scenario --composed dp_demo      # the nodes composed in this process, on one executor
     scenario --in-process dp_demo    # the loop objects in this process, no ROS, no bag
 
 Starts the nodes named in ``config/scenarios/<name>.yaml`` (``python -m marine_gnc.nodes.X``
-with a generated ``--params-file``), plays the timeline in simulated time, records the run
-to an MCAP bag with :mod:`marine_gnc.bags` (from the serialized CDR, no round trip), and
-writes ``summary.json`` and ``dp.png``, both computed from that bag by
+with a generated ``--params-file``; with ``--composed`` or ``composed: true`` in the scenario,
+composed as ``stack`` composes them: all in this process on the recorder's executor, parameters
+from one params file with a section per node, messages between them and to the recorder handed
+over without DDS, node logs on this process's output), plays the timeline in simulated time,
+records the run to an MCAP bag with :mod:`marine_gnc.bags` (from the serialized CDR, no round
+trip), and writes ``summary.json`` and ``dp.png``, both computed from that bag by
 :mod:`marine_gnc.runs.analysis` (the code of the ``analyze`` command, so the two agree
-exactly). Exit code 0 when every pass criterion holds, 1 when one fails, 2 for a
-configuration error, 3 when the run itself broke (a node died, no clock).
+exactly). Exit code 0 when every pass criterion holds, 1 when one fails, 2 for a configuration
+error, 3 when the run itself broke (a node died, no clock).
 """
 
 from __future__ import annotations
@@ -32,11 +36,11 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.task import Future
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import Imu, JointState, NavSatFix
@@ -47,6 +51,7 @@ from marine_gnc.bags import BagWriter, header_stamp_ns, qos_profile_dict
 from marine_gnc.config import ConfigError
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
+from marine_gnc.nodes.stack import IntraProcess
 from marine_gnc.runs.batch import add_run_arguments, prepare, report, run_in_process
 from marine_gnc.runs.scenario import Scenario, plot
 
@@ -90,12 +95,15 @@ class Collector(Node):
             Parameter('use_sim_time', Parameter.Type.BOOL, True)], **kwargs)
         self.sc = sc
         self.bag = bag
-        self.last_gt: np.ndarray | None = None
+        self._last_gt: bytes | None = None
         self.counts = {t: 0 for t in RECORDED}
         self.sim_t = 0.0
         self.events = sorted(sc.timeline, key=lambda e: e.t)
         self.fired: set = set()
         self.diag = {}
+        #: composed runs: called with each ground-truth stamp (progress, end, wall limit)
+        self.on_period = None
+        self.lockstep_misses: int | None = None
         self.pub_sp = self.create_publisher(PoseStamped, c.DP_SETPOINT, c.RELIABLE_QOS)
         self.param_clients = {}
         # Deep queues: the recorder must not lose what a faster-than-real-time loop sends.
@@ -144,14 +152,22 @@ class Collector(Node):
             self.counts[topic] += 1
             self.bag.write(topic, t_ns, data)
             if topic == c.GT_ODOM:
-                self.on_ground_truth_odom(deserialize_message(data, cls), t_ns * 1e-9)
+                # the stamp is all the timeline needs: the pose is read only for a progress
+                # line (deserializing every sample cost more than recording it)
+                self._last_gt = data
+                t = t_ns * 1e-9
+                self.sim_t = max(self.sim_t, t)
+                self.play(t)
+                if self.on_period is not None:
+                    self.on_period(t)
         return cb
 
-    def on_ground_truth_odom(self, msg, t):
-        eta, _ = c.odom_to_eta_nu(msg)
-        self.last_gt = eta
-        self.sim_t = max(self.sim_t, t)
-        self.play(t)
+    @property
+    def last_gt(self) -> np.ndarray | None:
+        """The latest ground-truth pose eta = [N, E, psi] (None before the first one)."""
+        if self._last_gt is None:
+            return None
+        return c.odom_to_eta_nu(deserialize_message(self._last_gt, Odometry))[0]
 
     def on_diag(self, msg):
         for st in msg.status:
@@ -198,6 +214,20 @@ def _write_params(out: Path, node: str, params: dict) -> Path:
     return path
 
 
+def _write_stack_params(out: Path, params: dict) -> Path:
+    """One params file with a section per node name (as ``ros2 launch`` writes them)."""
+    path = out / 'params_stack.yaml'
+    with open(path, 'w', encoding='utf-8') as f:
+        yaml.safe_dump({node: {'ros__parameters': p} for node, p in params.items()}, f)
+    return path
+
+
+def _spin(ex, seconds: float) -> None:
+    """Run the runner's callbacks for ``seconds`` (in one call: waiting on a future that
+    never completes; the events executor then returns to Python once, not per message)."""
+    ex.spin_until_future_complete(Future(), timeout_sec=seconds)
+
+
 def _stop(procs: dict) -> dict:
     codes = {}
     for name, p in procs.items():
@@ -218,8 +248,14 @@ def _stop(procs: dict) -> dict:
 
 def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
                  record_bag: bool = True, make_plot: bool = True,
-                 wall_timeout: float | None = None) -> tuple[int, dict]:
-    """Run a scenario end to end; return (exit code, summary)."""
+                 wall_timeout: float | None = None,
+                 composed: bool | None = None) -> tuple[int, dict]:
+    """Run a scenario end to end; return (exit code, summary).
+
+    ``composed``: the nodes composed in this process, on the recorder's executor (default:
+    the scenario's ``composed``, else one process per node).
+    """
+    composed = sc.composed if composed is None else bool(composed)
     out.mkdir(parents=True, exist_ok=True)
     load_vessel(sc.vessel)      # a bad vessel file fails here, before any process starts
     params = {}
@@ -256,18 +292,29 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
     info = analysis.RunInfo.from_scenario(sc, wave_tp, dropout, datum, sc.vessel)
     bag.set_custom_data(analysis.RUN_INFO_KEY, info.to_json())
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(env.get('ROS_DOMAIN_ID', '0')))
+    # composed: the nodes' parameters by node name, from one params file, as ``stack``
+    args = (['scenario', '--ros-args', '--params-file', str(_write_stack_params(out, params))]
+            if composed else None)
+    rclpy.init(context=ctx, args=args, domain_id=int(env.get('ROS_DOMAIN_ID', '0')))
     node = Collector(sc, bag, context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
+    # the C++ events executor: the Python one rebuilt its wait set for every message and
+    # could not keep up with a loop at RTF 40 (11 topics, 100 messages per simulated s)
+    ex = c.make_executor(context=ctx)
+    if composed:
+        ex = IntraProcess(ex)
     ex.add_node(node)
     code = 0
     t_wall0 = t_run0 = time.monotonic()
+    limit = wall_timeout or (sc.duration / 2.0 + 300.0)
     run_wall = 0.0
     broke = ''
+    built: list = []
     try:
         # Everyone but the simulator first, so that the loop is closed when time starts.
         others = [n for n in params if n != 'simulator']
-        for name in others + ['simulator']:
+        if composed:
+            broke, t_run0 = _run_composed(node, ex, others, built, quiet, limit, t_wall0)
+        for name in ([] if composed else others + ['simulator']):
             if name == 'simulator':
                 _wait_for_nodes(ex, node, others, procs)
             pf = _write_params(out, name, params[name])
@@ -277,17 +324,17 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
                  '--params-file', str(pf)],
                 env=env, stdout=logs[name], stderr=subprocess.STDOUT, start_new_session=True)
         t_end = time.monotonic() + 30.0
-        while not node.recording() and time.monotonic() < t_end:
+        while not composed and not node.recording() and time.monotonic() < t_end:
             ex.spin_once(timeout_sec=0.05)
-        if not node.start_time(ex):
+        if not composed and not node.start_time(ex):
             broke = f'the simulator did not start (see {out}/simulator.log)'
-        t_run0 = time.monotonic()
-        limit = wall_timeout or (sc.duration / 2.0 + 300.0)
+        if not composed:
+            t_run0 = time.monotonic()
         next_report = 0.0
         # the plant's time is a float sum of its steps: the sample at the duration may be
         # stamped a few ns early (1999.999999995 s), and the next one is past the end
-        while node.sim_t < sc.duration - 1e-6 and not broke:
-            ex.spin_once(timeout_sec=0.05)
+        while not composed and node.sim_t < sc.duration - 1e-6 and not broke:
+            _spin(ex, 0.02)
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
                 broke = f'node(s) {dead} exited early (see {out}/<node>.log)'
@@ -301,9 +348,12 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
                 next_report += sc.duration / 10.0
         run_wall = time.monotonic() - t_run0
         # drain what is in flight
-        t_end = time.monotonic() + 0.5
-        while time.monotonic() < t_end:
-            ex.spin_once(timeout_sec=0.05)
+        if composed:
+            t_end = time.monotonic() + 0.2
+            while time.monotonic() < t_end:
+                ex.spin_once(timeout_sec=0.01)
+        else:
+            _spin(ex, 0.5)
     finally:
         codes = _stop(procs)
         for f in logs.values():
@@ -311,6 +361,10 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
         bag.close()
         wall = time.monotonic() - t_wall0
         diag = dict(node.diag)
+        if composed:
+            ex.shutdown(timeout_sec=1.0)
+        for n in reversed(built):
+            n.destroy_node()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
 
@@ -319,12 +373,13 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
     sim_diag = next((v for k, v in diag.items() if k.endswith('simulator')), None)
     summary.update({
         'law': params.get('dp_controller', {}).get('law'),
-        'seed': sc.seed, 'lockstep': bool(sim_p.get('lockstep')),
+        'seed': sc.seed, 'lockstep': bool(sim_p.get('lockstep')), 'composed': composed,
         'wall_time_s': round(wall, 2),
         # simulated seconds per wall second while time ran (start-up excluded)
         'real_time_factor': round(min(node.sim_t, sc.duration) / run_wall, 2)
         if run_wall > 0 else None,
-        'lockstep_misses': int(sim_diag[2].get('lockstep_misses', -1)) if sim_diag else None,
+        'lockstep_misses': node.lockstep_misses if node.lockstep_misses is not None
+        else int(sim_diag[2].get('lockstep_misses', -1)) if sim_diag else None,
         'messages': node.counts, 'exit_codes': codes,
         'bag': str(out / 'bag') if record_bag else None,
         'nodes_diagnostics': {k: {'level': v[0], 'message': v[1]} for k, v in diag.items()},
@@ -345,6 +400,49 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
     if not quiet:
         report(summary, out)
     return code, summary
+
+
+def _run_composed(node: Collector, ex: IntraProcess, others: list, built: list, quiet: bool,
+                  limit: float, t_wall0: float) -> tuple[str, float]:
+    """Run the scenario's nodes in this process, on the runner's executor with the
+    recorder (``stack``'s intra-process delivery: a topic nobody outside subscribes to
+    never goes through DDS); the simulator's stepping loop drives the executor until the
+    recorder has the ground truth at the duration. Returns (what broke or '', the wall
+    time at which simulated time started). ``built`` receives the nodes built."""
+    from rclpy.parameter import Parameter
+    from marine_gnc.nodes.stack import node_class
+    try:
+        for name in others + ['simulator']:
+            built.append(c.build_node(lambda: node_class(name)(context=node.context)))
+    except ConfigError as exc:
+        return f'configuration error: {exc}', time.monotonic()
+    for n in built:
+        ex.add_node(n)
+    ex.connect()
+    sim = built[-1]
+    sim.match_wait = 0.1        # every endpoint of the loop is in this process
+    sc = node.sc
+    state = {'next_report': 0.0, 'broke': ''}
+
+    def on_period(t: float) -> None:
+        wall = time.monotonic() - t_wall0
+        if t >= sc.duration - 1e-6:
+            c.STOP.set()
+        elif wall > limit:
+            state['broke'] = f'wall-clock limit {limit:.0f} s reached at t = {t:.1f} s'
+            c.STOP.set()
+        if not quiet and t >= state['next_report']:
+            _progress(node, wall)
+            state['next_report'] += sc.duration / 10.0
+    node.on_period = on_period
+    c.STOP.clear()
+    sim.set_parameters([Parameter('paused', value=False)])
+    t_run0 = time.monotonic()
+    sim.loop_forever(ex)
+    if not state['broke'] and node.sim_t < sc.duration - 1e-6:
+        state['broke'] = f'stopped at t = {node.sim_t:.1f} s'
+    node.lockstep_misses = sim.loop.lockstep_misses
+    return state['broke'], t_run0
 
 
 def _wait_for_nodes(ex, node: Node, names: list, procs: dict, timeout: float = 30.0) -> None:
@@ -372,6 +470,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='scenario', description=__doc__.split('\n\n')[0])
     add_run_arguments(ap)
     ap.add_argument('--no-bag', action='store_true')
+    ap.add_argument('--composed', action='store_true', default=None,
+                    help='run the nodes composed in this process on one executor, as stack '
+                         "does (default: the scenario's composed, else one process per node)")
     ap.add_argument('--in-process', action='store_true',
                     help='run the loop objects in this process, no ROS (same summary, '
                          'no bag; marine_gnc.runs.batch)')
@@ -387,7 +488,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'configuration error: {exc}', file=sys.stderr)
         return 2
     code, _ = run_scenario(sc, out, overrides, quiet=args.quiet, record_bag=not args.no_bag,
-                           make_plot=not args.no_plot)
+                           make_plot=not args.no_plot, composed=args.composed)
     return code
 
 

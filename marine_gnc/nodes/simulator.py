@@ -11,6 +11,11 @@ In ``lockstep`` mode it waits, each control period, for the actuator command sta
 that period's measurement time before stepping on (timeout ``lockstep_timeout`` wall seconds,
 counted as a miss), so a seeded closed loop is repeatable on a loaded machine.
 
+One thread: the stepping loop (:meth:`Simulator.loop_forever`) drives the executor itself,
+running its callbacks whenever it waits (for the period's command, for the pacing, while
+paused). So the same loop works when the simulator shares its process and executor with the
+nodes of the loop (``stack``): the command it waits for is computed by callbacks it runs.
+
 Safe behaviour: no actuator command for ``command_timeout`` simulated seconds sets every
 thrust command to zero, as a thruster driver's watchdog would.
 
@@ -30,7 +35,6 @@ moment, say), and ``wave_hs`` > 0 adds a wave-induced roll moment from a spectru
 from __future__ import annotations
 
 import sys
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -62,7 +66,7 @@ _LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus
 class Simulator(c.GncNode):
     """The plant node; see the module docstring for topics and behaviour. The decisions are
     the :class:`~marine_gnc.loops.plant.PlantLoop`'s; this is its ROS shell (parameters,
-    messages, wall-clock pacing, the stepping thread and the lockstep wait)."""
+    messages, wall-clock pacing and the lockstep wait, in one thread with the executor)."""
 
     def __init__(self, **kwargs):
         super().__init__('simulator', **kwargs)
@@ -77,8 +81,6 @@ class Simulator(c.GncNode):
             values[s.name] = self.declare_spec(s)
         self.dt = values['step_size']
         self.period = values['control_period']
-        self.lock = threading.Lock()
-        self.cv = threading.Condition(self.lock)
         self.loop = make_plant_loop(self.vessel_name, values, model)
         self.refused = self.loop.refused
         self._pace_reset = True
@@ -105,6 +107,8 @@ class Simulator(c.GncNode):
                                      c.RELIABLE_QOS)
             self.create_service(Trigger, '~/reset', self.on_reset)
             self.create_timer(1.0, self.publish_health)
+        self._run: dict = {}
+        self._cache_run()
         self.ready()
 
     # ------------------------------------------------------------------ parameters
@@ -114,21 +118,26 @@ class Simulator(c.GncNode):
     def validate_parameters(self, changes):
         return self.loop.validate(self._all(changes), changes)
 
+    #: parameters the stepping loop reads every step (kept in :attr:`_run`, not looked up)
+    RUN_PARAMS = ('paused', 'lockstep', 'publish_clock', 'real_time_factor',
+                  'lockstep_timeout', 'datum_lat', 'datum_lon')
+
+    def _cache_run(self) -> None:
+        self._run = {k: self.p(k) for k in self.RUN_PARAMS if self.has_parameter(k)}
+
     def apply_parameters(self, changes):
-        with self.lock:
-            self.loop.apply(self._all(changes), changes)
-            if 'failed_actuators' in changes and not self.craft_mode:
-                self.publish_health()
-            if 'real_time_factor' in changes:
-                self._pace_reset = True
+        self.loop.apply(self._all(changes), changes)
+        self._cache_run()
+        if 'failed_actuators' in changes and not self.craft_mode:
+            self.publish_health()
+        if 'real_time_factor' in changes:
+            self._pace_reset = True
 
     # ------------------------------------------------------------------ inputs
     def _command(self, msg: JointState) -> None:
         try:
-            with self.cv:
-                self.loop.command(list(msg.name), list(msg.position), list(msg.velocity),
-                                  list(msg.effort), c.stamp_to_sec(msg.header.stamp))
-                self.cv.notify_all()
+            self.loop.command(list(msg.name), list(msg.position), list(msg.velocity),
+                              list(msg.effort), c.stamp_to_sec(msg.header.stamp))
         except Refused as exc:
             self.refused_input(exc)
 
@@ -147,9 +156,7 @@ class Simulator(c.GncNode):
         except ValueError as exc:
             return self.refuse(c.TAU_IDEAL, str(exc))
         try:
-            with self.cv:
-                self.loop.tau_ideal(tau[[0, 1, 5]], c.stamp_to_sec(msg.header.stamp))
-                self.cv.notify_all()
+            self.loop.tau_ideal(tau[[0, 1, 5]], c.stamp_to_sec(msg.header.stamp))
         except Refused as exc:
             self.refused_input(exc)
 
@@ -159,8 +166,7 @@ class Simulator(c.GncNode):
 
     def on_reset(self, request, response):
         """Put the vessel back at ``initial_state`` with zero thrust."""
-        with self.lock:
-            response.message = self.loop.reset()
+        response.message = self.loop.reset()
         response.success = True
         return response
 
@@ -184,7 +190,12 @@ class Simulator(c.GncNode):
         self.pub_health.publish(arr)
 
     def publish_measurements(self, out: PeriodOutput) -> None:
-        """Sensors and ground truth of one control period."""
+        """Sensors and ground truth of one control period.
+
+        A message nobody subscribes to is not built (wind, ground truth and WF motion have
+        no subscriber in a loop without a recorder; building and converting them was a
+        tenth of the period's shell time): the count is the matched readers'.
+        """
         m = out.meas
         stamp = c.sec_to_stamp(out.t)
         if m.gnss is not None:
@@ -192,13 +203,16 @@ class Simulator(c.GncNode):
         self.pub_imu.publish(self._imu(out, stamp))
         if self.craft_mode:
             return self._craft_publish(out, stamp)
-        wind = Vector3Stamped()
-        wind.header.stamp = stamp
-        wind.header.frame_id = c.BASE_FRD
-        wind.vector.x, wind.vector.y = float(out.wind[0]), float(out.wind[1])
-        self.pub_wind.publish(wind)
-        self.pub_gt.publish(c.make_odom(out.eta, out.nu, stamp))
-        self.pub_gt_wave.publish(c.make_pose(out.eta_w, stamp))
+        if self.pub_wind.get_subscription_count():
+            wind = Vector3Stamped()
+            wind.header.stamp = stamp
+            wind.header.frame_id = c.BASE_FRD
+            wind.vector.x, wind.vector.y = float(out.wind[0]), float(out.wind[1])
+            self.pub_wind.publish(wind)
+        if self.pub_gt.get_subscription_count():
+            self.pub_gt.publish(c.make_odom(out.eta, out.nu, stamp))
+        if self.pub_gt_wave.get_subscription_count():
+            self.pub_gt_wave.publish(c.make_pose(out.eta_w, stamp))
 
     def _imu(self, out: PeriodOutput, stamp) -> Imu:
         m = out.meas
@@ -236,8 +250,8 @@ class Simulator(c.GncNode):
 
     def _publish_fix(self, out: PeriodOutput, stamp) -> None:
         ne = out.meas.gnss
-        lat, lon, alt = ned_to_fix(ne[0], ne[1], out.gnss_altitude, self.p('datum_lat'),
-                                   self.p('datum_lon'))
+        lat, lon, alt = ned_to_fix(ne[0], ne[1], out.gnss_altitude, self._run['datum_lat'],
+                                   self._run['datum_lon'])
         fix = NavSatFix()
         fix.header.stamp = stamp
         fix.header.frame_id = 'gnss_link'
@@ -256,7 +270,46 @@ class Simulator(c.GncNode):
         return _LEVELS[st.level], st.message, st.values
 
     # ------------------------------------------------------------------ main loop
-    def _wait_for_loop(self, timeout: float = 20.0) -> None:
+    def _spin_until(self, executor, deadline: float, done=None) -> bool:
+        """Run the executor's callbacks until ``done()`` holds (True) or the monotonic
+        ``deadline`` passes or a stop is requested (False; ``done`` None: run out the time).
+
+        Every wait of the stepping loop is this one: whatever the simulator waits for (the
+        period's command, the pacing deadline, an un-pause) comes through callbacks it runs
+        itself, so the loop also closes when the other nodes share this thread's executor.
+        """
+        settled = getattr(executor, 'settled', None) if done is not None else None
+        queue = getattr(executor, 'queue', None)    # a stack's queued deliveries
+        burst = 0
+        while True:
+            if done is not None and done():
+                return True
+            if queue and burst < 64:
+                # a queued delivery runs at once: no time or stop check between the
+                # callbacks of one chain (a stop is seen when the queue empties)
+                burst += 1
+                executor.spin_once(timeout_sec=0.0)
+                continue
+            burst = 0
+            if not c.running(self.context):
+                return False
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return False
+            if settled is not None and not executor.queue and settled():
+                return bool(done())     # a stack with nothing in flight: it cannot come
+            # one callback per call; short enough that a stop request is seen within 0.1 s
+            executor.spin_once(timeout_sec=min(left, 0.1))
+
+    def _drain(self, executor) -> None:
+        """Run the callbacks that are ready now (commands, parameter changes) without
+        waiting: the loop is behind its pacing, or runs unpaced."""
+        for _ in range(4):
+            executor.spin_once(timeout_sec=0.0)
+        while getattr(executor, 'queue', None):     # a stack's queued deliveries, all
+            executor.spin_once(timeout_sec=0.0)
+
+    def _wait_for_loop(self, executor, timeout: float = 20.0) -> None:
         """Lockstep: hold time at zero until the loop is on the graph (a sensor subscriber
         and an actuator publisher), so discovery does not cost the first periods."""
         t_end = time.monotonic() + timeout
@@ -264,75 +317,79 @@ class Simulator(c.GncNode):
             cmd = (self.count_publishers(c.ACTUATOR_COMMAND)
                    + self.count_publishers(c.TAU_IDEAL))
             if self.pub_imu.get_subscription_count() > 0 and cmd > 0:
-                time.sleep(1.5)     # let the data paths of both directions match too
+                # let the data paths of both directions match too
+                self._spin_until(executor, time.monotonic() + self.match_wait)
                 return
-            time.sleep(0.05)
+            self._spin_until(executor, time.monotonic() + 0.05)
         self.get_logger().warning('lockstep: no actuator publisher on the graph yet; '
                                   'starting anyway')
 
-    def loop_forever(self) -> None:
-        """Step, publish and pace until shutdown (runs in the main thread)."""
+    #: wall seconds the lockstep start waits after the loop is on the graph, for the data
+    #: paths to match (the composed scenario runner sets it shorter: every endpoint of its
+    #: loop is in its own process)
+    match_wait = 1.5
+
+    def loop_forever(self, executor) -> None:
+        """Step, publish and pace until shutdown, running ``executor`` while waiting (the
+        executor of this node, and in ``stack`` of every node of the process)."""
         loop = self.loop
         wall0 = sim0 = 0.0
         rtf_wall, rtf_sim = time.monotonic(), loop.t
         waited = False
         while c.running(self.context):
-            if self.p('paused'):
-                if self.p('publish_clock'):
+            run = self._run     # the parameters, as apply_parameters keeps them
+            if run['paused']:
+                if run['publish_clock']:
                     self.pub_clock.publish(Clock(clock=c.sec_to_stamp(loop.t)))
-                time.sleep(0.05)
+                self._spin_until(executor, time.monotonic() + 0.05)
                 self._pace_reset = True
                 continue
-            if self.p('lockstep') and not waited:
-                self._wait_for_loop()
+            lockstep = run['lockstep']
+            if lockstep and not waited:
+                self._wait_for_loop(executor)
                 waited = True
             if self._pace_reset:
                 wall0, sim0 = time.monotonic(), loop.t
                 self._pace_reset = False
-            with self.lock:
-                step = loop.step()
-                if step.warning:
-                    self.get_logger().warning(step.warning, throttle_duration_sec=10.0)
-                out = step.period
+            step = loop.step()
+            if step.warning:
+                self.get_logger().warning(step.warning, throttle_duration_sec=10.0)
+            out = step.period
+            if out is not None:
                 # /clock once per control period: every subscriber wakes up for each one,
                 # and nothing outside the simulator sees the plant's inner steps
-                if out is not None and self.p('publish_clock'):
+                if run['publish_clock']:
                     self.pub_clock.publish(Clock(clock=c.sec_to_stamp(out.t)))
-                if out is not None:
-                    self.publish_measurements(out)
-            if out is not None and self.p('lockstep'):
-                with self.cv:
-                    ok = self.cv.wait_for(
-                        lambda: not loop.command_due(out.t) or not c.running(self.context),
-                        timeout=self.p('lockstep_timeout'))
-                if not ok:
-                    loop.missed()
-                    self._pace_reset = True
+                self.publish_measurements(out)
+                if lockstep:
+                    t_out = out.t
+                    ok = self._spin_until(
+                        executor, time.monotonic() + run['lockstep_timeout'],
+                        lambda: not loop.command_due(t_out))
+                    if not ok and c.running(self.context):
+                        loop.missed()
+                        self._pace_reset = True
             now = time.monotonic()
             if now - rtf_wall >= 1.0:
                 loop.achieved_rtf = (loop.t - rtf_sim) / (now - rtf_wall)
                 rtf_wall, rtf_sim = now, loop.t
-            delay = wall0 + (loop.t - sim0) / self.p('real_time_factor') - now
-            if delay > 0:
-                time.sleep(delay)
+            deadline = wall0 + (loop.t - sim0) / self._run['real_time_factor']
+            if deadline > now:
+                self._spin_until(executor, deadline)
+            elif not lockstep:
+                self._drain(executor)   # in lockstep the wait for the command runs them
 
 
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc simulator``."""
     c.init_process(args)
-    # two Python threads hand each lockstep period to each other (the spin thread receives
-    # the command, the loop thread steps): a short GIL switch interval keeps that hand-over
-    # from waiting out the default 5 ms
-    sys.setswitchinterval(0.0002)
-    node = executor = spin = None
+    node = executor = None
     code = 0
     try:
-        node = Simulator()
+        node = c.build_node(Simulator)
         executor = c.make_executor()
         executor.add_node(node)
-        spin = threading.Thread(target=_spin, args=(executor,), daemon=True)
-        spin.start()
-        node.loop_forever()     # returns when SIGINT/SIGTERM requests a stop
+        node.loop_forever(executor)     # returns when SIGINT/SIGTERM requests a stop
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as exc:
@@ -340,20 +397,12 @@ def main(args=None) -> int:
         code = 2
     finally:
         c.STOP.set()
-        if spin is not None:
-            spin.join(timeout=5.0)
         if executor is not None:
             executor.shutdown(timeout_sec=5.0)
         if node is not None:
             node.destroy_node()
         c.shutdown_quietly()
     return code
-
-
-def _spin(executor) -> None:
-    """Service the subscriptions and parameter services until a stop is requested."""
-    while c.running():
-        executor.spin_once(timeout_sec=0.1)
 
 
 if __name__ == '__main__':

@@ -1,10 +1,12 @@
 """Scenarios: the YAML format, the evaluation of a run and its plot (no ROS here).
 
 A scenario file (``config/scenarios/<name>.yaml``) names the nodes to start with their
-parameters, a timeline of setpoints and parameter changes in simulated time, and pass
-criteria. :func:`evaluate` turns the recorded time series into ``summary.json`` figures;
-:mod:`marine_gnc.runs.analysis` calls it (and :func:`plot`) on the series it reads from a run's
-bag, for the ``scenario`` runner and the ``analyze`` command alike.
+parameters (each in its own process, or with ``composed: true`` all of them in one process on
+one executor, as ``stack`` runs them), a timeline of setpoints and parameter changes in
+simulated time, and pass criteria. :func:`evaluate` turns the recorded time series into
+``summary.json`` figures; :mod:`marine_gnc.runs.analysis` calls it (and :func:`plot`) on the
+series it reads from a run's bag, for the ``scenario`` runner and the ``analyze`` command
+alike.
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ class Scenario:
     nodes: dict
     timeline: list
     criteria: dict
+    #: run the nodes composed in one process (as ``stack``) instead of one process each
+    composed: bool = False
 
     def setpoint_at(self, t: np.ndarray, initial: np.ndarray) -> np.ndarray:
         """The commanded DP setpoint at each time in ``t`` (rows [N, E, psi])."""
@@ -99,7 +103,8 @@ def load_scenario(name: str) -> Scenario:
         real_time_factor=root.number('real_time_factor', 50.0, positive=True),
         vessel=root.string('vessel', 'supply_vessel'), nodes=nodes, timeline=timeline,
         criteria={k: crit.number(k) if not isinstance(crit.raw(k), list)
-                  else list(crit.array(k, (2,))) for k in crit.data})
+                  else list(crit.array(k, (2,))) for k in crit.data},
+        composed=root.boolean('composed', False))
 
 
 @dataclass

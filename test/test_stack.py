@@ -1,0 +1,191 @@
+"""Composition (issue 16): ``stack`` runs several nodes in one process on one executor.
+
+1. A seeded lockstep DP loop (simulator, kalman_observer, dp_controller with pid,
+   allocation) composed in one ``stack`` process gives the ground truth, the actuator
+   commands and the control tau of the same loop run as four processes, bit for bit (both
+   run here; ``test/test_golden.py`` holds the four-process run to the recorded one). The
+   same for the ``scenario`` runner with ``--composed`` (the nodes on the runner's
+   executor, its recorder fed without DDS) against the runner's four processes, read from
+   their bags, estimates included.
+2. ``stack`` refuses an unknown node name with one line and exit code 2, and a params file
+   section reaches the node it names (a bad ``law`` in the ``dp_controller`` section ends
+   the stack with the parameter named, exit 2).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+import golden
+from marine_gnc.nodes import common as c
+from marine_gnc.nodes.stack import NODES
+from rosutil import Probe, REPO, stop
+
+
+def start_stack(names, params: dict, tmp, remap: dict | None = None):
+    """``python -m marine_gnc.nodes.stack NAMES`` with one params file section per node."""
+    tmp.mkdir(parents=True, exist_ok=True)
+    pf = tmp / 'params_stack.yaml'
+    pf.write_text(yaml.safe_dump({n: {'ros__parameters': p} for n, p in params.items()}))
+    log = open(tmp / 'stack.log', 'w')
+    rargs = [a for node, r in (remap or {}).items() for k, v in r.items()
+             for a in ('-r', f'{node}:{k}:={v}')]
+    proc = subprocess.Popen([sys.executable, '-m', 'marine_gnc.nodes.stack', *names,
+                             '--ros-args', '--params-file', str(pf), *rargs],
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                            cwd=REPO)
+    proc.log_path = tmp / 'stack.log'
+    return proc
+
+
+def run_composed(name: str, domain_id: int, tmp) -> dict[str, np.ndarray]:
+    """One loop of ``golden.LOOPS`` with every node in one stack process; what it published
+    (the columns of ``golden.run_loop``)."""
+    from geometry_msgs.msg import PoseStamped, WrenchStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    loop = golden.LOOPS[name]
+    t_end = loop['t_end']
+    proc = start_stack(list(loop['nodes']), loop['nodes'], tmp, loop['remap'])
+    deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST)
+    probe = Probe(domain_id, 'stack_probe', use_sim_time=True)
+    try:
+        probe.listen(Odometry, c.GT_ODOM, c.GROUND_TRUTH_QOS)
+        probe.listen(JointState, c.ACTUATOR_COMMAND, deep)
+        probe.listen(WrenchStamped, c.CONTROL_TAU, deep)
+        topic, value = loop['setpoint']
+        pub = probe.node.create_publisher(PoseStamped, topic, c.RELIABLE_QOS)
+        consumers = [n for n in loop['nodes'] if n != 'simulator']
+        node = probe.node
+
+        def graph_ready():
+            return (set(consumers) <= set(node.get_node_names())
+                    and node.count_publishers(c.GT_ODOM) >= 1
+                    and node.count_publishers(c.ACTUATOR_COMMAND) >= 1
+                    and pub.get_subscription_count() >= 1)
+        assert probe.spin_until(graph_ready, 90.0), proc.log_path.read_text()[-2000:]
+        probe.spin_for(1.5)          # let the data paths match
+        pub.publish(c.make_pose(value, c.sec_to_stamp(0.0)))
+        probe.spin_for(0.5)
+        client = AsyncParameterClient(node, 'simulator')
+        assert client.wait_for_services(timeout_sec=30.0)
+        for _ in range(5):
+            fut = client.set_parameters([Parameter('paused', value=False)])
+            if probe.spin_until(fut.done, 5.0):
+                assert fut.result().results[0].successful
+                break
+        else:
+            raise AssertionError('simulator did not unpause')
+        gt = probe.msgs[c.GT_ODOM]
+        t_wall = time.monotonic() + 300.0
+        while time.monotonic() < t_wall and not (
+                gt and c.stamp_to_sec(gt[-1].header.stamp) >= t_end + 0.25):
+            probe.spin_for(0.2)
+        probe.spin_for(0.5)
+        assert proc.poll() is None, proc.log_path.read_text()[-2000:]
+        return {'ground_truth': golden._rows_odom(gt, t_end),
+                'command': golden._rows_joint(probe.msgs[c.ACTUATOR_COMMAND], t_end),
+                'tau': golden._rows_wrench(probe.msgs[c.CONTROL_TAU], t_end)}
+    finally:
+        probe.close()
+        stop(proc)
+
+
+@pytest.mark.slow
+def test_composed_and_separate_lockstep_runs_are_bitwise_equal(domain_id, tmp_path):
+    """The DP/PID loop of golden.LOOPS (seed 7, 40 s): one stack process and four node
+    processes give the same ground truth, commands and tau, bit for bit, and both are the
+    golden run recorded across processes."""
+    name = 'dp_kalman_pid'
+    composed = run_composed(name, domain_id, tmp_path / 'composed')
+    separate = golden.run_loop(name, domain_id, tmp_path / 'separate')
+    n = int(round(golden.LOOPS[name]['t_end'] / 0.1))
+    gt_c, gt_s = composed['ground_truth'], separate['ground_truth']
+    assert len(gt_c) >= n, len(gt_c)
+    moved = np.ptp(gt_c[:, 1:3], axis=0).max()
+    print(f'\n{name}: {len(gt_c)} ground-truth samples, largest position change {moved:.2f} m, '
+          f'largest difference composed - separate '
+          f'{np.abs(gt_c - gt_s).max() if gt_c.shape == gt_s.shape else "shape"}')
+    assert moved > 2.0                      # the setpoint step of 5 m was followed
+    assert gt_c.shape == gt_s.shape
+    assert np.array_equal(gt_c, gt_s)
+    for key in ('command', 'tau'):
+        assert np.array_equal(composed[key], separate[key]), key
+
+
+def run_runner(tmp, composed: bool, duration: float = 60.0) -> dict[str, np.ndarray]:
+    """dp_demo through the scenario runner (as ``golden.run_scenario``); arrays of its bag."""
+    from marine_gnc.bags import BagReader
+    out = tmp / ('composed' if composed else 'separate')
+    args = [sys.executable, '-m', 'marine_gnc.nodes.scenario', 'dp_demo', '--output',
+            str(out), '--duration', str(duration), '--quiet', '--no-plot',
+            '--set', 'simulator.lockstep_timeout=5.0'] + (['--composed'] if composed else [])
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=900, cwd=REPO)
+    assert (out / 'bag' / 'metadata.yaml').exists(), proc.stdout[-2000:] + proc.stderr[-2000:]
+    topics = {t: [] for t in ('ground_truth/odom', 'actuators/command', 'control/tau',
+                              'state/odom')}
+    with BagReader(out / 'bag') as r:
+        for topic, _, m in r.messages(list(topics)):
+            topics[topic].append(m)
+    return {'ground_truth': golden._rows_odom(topics['ground_truth/odom'], duration),
+            'command': golden._rows_joint(topics['actuators/command'], duration),
+            'tau': golden._rows_wrench(topics['control/tau'], duration),
+            'state': golden._rows_odom(topics['state/odom'], duration)}
+
+
+@pytest.mark.slow
+def test_runner_composed_and_separate_runs_are_bitwise_equal(tmp_path):
+    """dp_demo for 60 s through the runner: --composed and four processes record the same
+    ground truth, commands, tau and estimates, bit for bit (the setpoint step at 20 s from
+    the runner's timeline included)."""
+    composed = run_runner(tmp_path, True)
+    separate = run_runner(tmp_path, False)
+    assert len(composed['ground_truth']) >= 600
+    assert np.ptp(composed['ground_truth'][:, 1:3], axis=0).max() > 2.0   # the step
+    for key in composed:
+        assert composed[key].shape == separate[key].shape, key
+        assert np.array_equal(composed[key], separate[key]), key
+
+
+def _stack(*args, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'marine_gnc.nodes.stack', *args],
+                          capture_output=True, text=True, timeout=timeout, cwd=REPO,
+                          stdin=subprocess.DEVNULL)
+
+
+def test_unknown_node_is_refused_with_one_line_and_exit_2():
+    res = _stack('simulator', 'kalman_filter', '--ros-args', '-p', 'use_sim_time:=true')
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert "unknown node 'kalman_filter'" in lines[0]
+    assert all(n in lines[0] for n in NODES)        # the line lists what is known
+    assert res.stdout == ''
+    twice = _stack('allocation', 'allocation')
+    assert twice.returncode == 2 and len(twice.stderr.strip().splitlines()) == 1
+    none = _stack()
+    assert none.returncode == 2 and 'no node named' in none.stderr
+
+
+def test_params_file_section_reaches_its_node(tmp_path):
+    """A section per node name: the dp_controller's bad law ends the stack naming it, the
+    allocation section (valid) does not."""
+    pf = tmp_path / 'p.yaml'
+    pf.write_text(yaml.safe_dump({
+        'allocation': {'ros__parameters': {'method': 'pinv'}},
+        'dp_controller': {'ros__parameters': {'law': 'nonsense'}}}))
+    res = _stack('allocation', 'dp_controller', '--ros-args', '--params-file', str(pf))
+    assert res.returncode == 2, res.stderr[-2000:]
+    err = [ln for ln in res.stderr.splitlines() if 'configuration error' in ln]
+    assert len(err) == 1 and 'law' in err[0] and 'nonsense' in err[0], res.stderr[-2000:]
