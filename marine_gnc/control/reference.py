@@ -18,6 +18,11 @@ with saturation limits it is integrated with RK4 of the saturated vector field. 
 unwrapped internally, so the reference turns the short way and stays continuous through +-pi;
 the output heading is wrapped with ssa.
 
+The limits act per DOF: a diagonal step may move at sqrt(2) v_max over ground. A restart
+(:meth:`ReferenceModel3.restart`, after a state outage) makes North and East run a straight
+line to the setpoint instead, with ``v_max`` and ``a_max`` as the speed and the acceleration
+over ground (the limits shared out by the direction cosines), until the next setpoint.
+
 Pure numpy/scipy.
 """
 
@@ -77,6 +82,11 @@ class ReferenceModel3:
                      allow_inf=True))
         self.wn, self.zeta, self.v_max, self.a_max = new
         self._Phi: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._per_dof_limits()
+
+    def _per_dof_limits(self) -> None:
+        """The limits the field uses are v_max and a_max per DOF (the normal case)."""
+        self._v_lim, self._a_lim = self.v_max, self.a_max
 
     @property
     def saturated(self) -> bool:
@@ -91,6 +101,37 @@ class ReferenceModel3:
         self._v = np.zeros(3) if eta_dot is None else _vec3('eta_dot', eta_dot)
         self._a = np.zeros(3)
         self._r = eta.copy()                 # setpoint, unwrapped
+        self._per_dof_limits()
+
+    def restart(self, eta, dofs: tuple[int, ...] = (0, 1, 2),
+                pair: tuple[int, int] | None = (0, 1)) -> None:
+        """Restart the DOF ``dofs`` at rest at ``eta`` (the others and the setpoint kept):
+        the reference then moves from there to the setpoint within its limits.
+
+        With ``pair`` (North and East), those two DOF run a straight line to the setpoint
+        with the smaller of their ``v_max`` as the speed and of their ``a_max`` as the
+        acceleration along it (each DOF's limit times its direction cosine, so the speed
+        over ground stays within the limit, where per-DOF limits allow sqrt(2) times it on
+        a diagonal), until the next :meth:`set_setpoint`, :meth:`reset` or
+        :meth:`configure`. For a state outage: the reference restarts where the vessel
+        drifted to, and the way back keeps the limits as speeds.
+        """
+        eta = _vec3('eta', eta)
+        for i in dofs:
+            self.restart_dof(i, float(eta[i]))
+        if pair is None:
+            self._per_dof_limits()
+            return
+        i, j = pair
+        d = self._r[[i, j]] - self._x[[i, j]]
+        n = math.hypot(float(d[0]), float(d[1]))
+        if n == 0.0:
+            self._per_dof_limits()
+            return
+        cos = np.abs(d) / n
+        self._v_lim, self._a_lim = self.v_max.copy(), self.a_max.copy()
+        self._v_lim[[i, j]] = min(self.v_max[i], self.v_max[j]) * cos
+        self._a_lim[[i, j]] = min(self.a_max[i], self.a_max[j]) * cos
 
     def restart_dof(self, i: int, value: float) -> None:
         """Restart DOF ``i`` at rest at ``value`` (the setpoint kept): the reference then
@@ -111,6 +152,7 @@ class ReferenceModel3:
         if h is not None:
             r[h] = self._x[h] + ssa(r[h] - self._x[h])
         self._r = r
+        self._per_dof_limits()
 
     @property
     def setpoint(self) -> np.ndarray:
@@ -152,7 +194,7 @@ class ReferenceModel3:
         The same IEEE operations in the same order as the array form (bit for bit); the DOF
         are decoupled, and a dozen numpy calls on 3-vectors cost more than this arithmetic.
         """
-        w, v_max, a_max = float(self.wn[i]), float(self.v_max[i]), float(self.a_max[i])
+        w, v_max, a_max = float(self.wn[i]), float(self._v_lim[i]), float(self._a_lim[i])
         ww, zw2, r = w * w, 2.0 * float(self.zeta[i]) * w, float(self._r[i])
 
         def field(rf: float, x: float, v: float) -> tuple[float, float, float]:
@@ -196,7 +238,7 @@ class ReferenceModel3:
                 k4 = f(*(a + dt * b for a, b in zip(s0, k3)))
                 rf, x, v = (x0 + d6 * (a + 2.0 * b + 2.0 * e + g)
                             for x0, a, b, e, g in zip(s0, k1, k2, k3, k4))
-                v = min(max(v, -float(self.v_max[i])), float(self.v_max[i]))
+                v = min(max(v, -float(self._v_lim[i])), float(self._v_lim[i]))
                 self._rf[i], self._x[i], self._v[i] = rf, x, v
                 self._a[i] = f(rf, x, v)[2]
         h = self.heading_index

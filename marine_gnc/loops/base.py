@@ -96,6 +96,13 @@ class Watchdog:
         """True when no input arrived within the timeout."""
         return self.age(now) > self.timeout
 
+    def restart(self, now: float) -> None:
+        """The clock jumped to ``now``: an input that had arrived counts as arrived at
+        ``now``, so the timeout runs from the jump (neither stuck on an arrival time in the
+        future nor tripped at once); one that never arrived stays missing."""
+        if self.last is not None:
+            self.last = now
+
 
 class HoldOne:
     """Hold at most one input until its companion message arrives (exact-time pairing).
@@ -132,12 +139,72 @@ class HoldOne:
         item, self.item = self.item, None
         return [self.run(*item)]
 
+    def drop(self) -> None:
+        """Forget the held input without running it (it belongs to a time line that the
+        clock has left)."""
+        self.item = None
 
-class Loop:
-    """Base of the loop objects: refusal counters and a status hook.
+
+def _is_time(x: Any) -> bool:
+    """A time value of an attribute: None (none yet) or a real number (not a bool)."""
+    return x is None or (isinstance(x, (int, float)) and not isinstance(x, bool))
+
+
+def is_clock_attribute(name: str) -> bool:
+    """True for the name of an attribute that holds a node-clock time: when an input
+    arrived (``*_received``), when the loop started (``started``, where it is a number)."""
+    return name.endswith(CLOCK_SUFFIXES) or name in CLOCK_NAMES
+
+
+def is_stamp_attribute(name: str) -> bool:
+    """True for the name of an attribute that holds a stamp of the loop's time line: the
+    previous input's (the next step's dt is taken from it: ``state_stamp``, ``imu_stamp``,
+    ``stamp_prev``, ``t_state``, ``t_filter``) or the start of a condition (``good_since``)."""
+    return name.endswith(STAMP_SUFFIXES) or name.startswith(STAMP_PREFIXES)
+
+
+#: the naming rule of the loop core for time-dependent attributes (:meth:`Loop.clear_time`)
+CLOCK_SUFFIXES = ('_received',)
+CLOCK_NAMES = ('started',)
+STAMP_SUFFIXES = ('_stamp', '_since')
+STAMP_PREFIXES = ('stamp_', 't_')
+
+
+class _LoopType(type):
+    """Records, once a loop is built, the values its stamp attributes had at construction
+    (None, or a -inf/+inf "no stamp yet"): :meth:`Loop.clear_time` puts them back."""
+
+    def __call__(cls, *args: Any, **kwargs: Any) -> Any:
+        loop = super().__call__(*args, **kwargs)
+        loop._stamp_defaults = {k: v for k, v in vars(loop).items()
+                                if is_stamp_attribute(k) and _is_time(v)}
+        return loop
+
+
+class Loop(metaclass=_LoopType):
+    """Base of the loop objects: refusal counters, a status hook and time jumps.
 
     Subclasses raise :class:`Refused` from their input methods (after counting it with
     :meth:`refuse`, which :meth:`guard` does for them) and implement :meth:`status`.
+
+    Notes
+    -----
+    Time jumps. A simulated clock that jumps backwards (a simulator restart, a bag played
+    in a loop) leaves every time the loop remembers in a future that may take hours to
+    come: each stamp is refused as out of order, the step dt from the previous stamp is
+    negative and a watchdog never trips. :meth:`time_jump` makes the loop start a clean
+    time line at ``now``: :meth:`clear_time` (every loop gets it from this class) and the
+    loop's own :meth:`on_time_jump`. What :meth:`clear_time` finds, by the naming rule of
+    the loop core (:func:`is_clock_attribute`, :func:`is_stamp_attribute`):
+
+    - the stamp history (:class:`StampGuard` attributes): cleared, the next stamp of every
+      input is accepted;
+    - watchdog timers (:class:`Watchdog` attributes and node-clock attributes
+      ``*_received``, ``started``): an input that had arrived counts as arrived at ``now``;
+    - the previous stamps (``*_stamp``, ``*_since``, ``stamp_*``, ``t_*``): back to their
+      value at construction (None, -inf), so the first step after the jump is a first step;
+    - an input held for its companion (:class:`HoldOne`): dropped, it belongs to the old
+      time line.
     """
 
     def __init__(self):
@@ -160,3 +227,49 @@ class Loop:
     def status(self, now: float) -> Status:
         """What ``/diagnostics`` reports at node-clock time ``now``."""
         return Status(OK, 'ok')
+
+    # ------------------------------------------------------------------ time jumps
+    def clear_time(self, now: float) -> None:
+        """Forget the time line: stamp history, watchdog timers (restarted at ``now``),
+        previous stamps and held inputs (see the class docstring). The loop's other state
+        (estimates, integrators, setpoints, parameters) is kept."""
+        defaults = getattr(self, '_stamp_defaults', {})
+        for name, value in list(vars(self).items()):
+            if isinstance(value, StampGuard):
+                value.clear()
+            elif isinstance(value, Watchdog):
+                value.restart(now)
+            elif isinstance(value, HoldOne):
+                value.drop()
+            elif is_clock_attribute(name) and value is not None and _is_time(value):
+                setattr(self, name, float(now))
+            elif name in defaults and _is_time(value):
+                setattr(self, name, defaults[name])
+
+    def on_time_jump(self, now: float) -> str:
+        """Hook: the loop's own restart after :meth:`clear_time` (the reply text).
+
+        Default: the loop's ``reset()`` where it has one (an observer restarts its filter,
+        a controller its integrator and reference), else nothing.
+        """
+        reset = getattr(self, 'reset', None)
+        if callable(reset):
+            return reset() or 'restarted'
+        return 'time line cleared'
+
+    def time_jump(self, now: float) -> str:
+        """The clock jumped (backwards) to ``now`` (s): start a clean time line
+        (:meth:`clear_time`, then :meth:`on_time_jump`); counted in ``events['time_jumps']``.
+        Returns what was done, for the log line."""
+        self.clear_time(now)
+        self.events['time_jumps'] += 1
+        return self.on_time_jump(now)
+
+    def restart(self, now: float) -> str | None:
+        """``~/reset``: the loop's own ``reset()`` (its reply) and a clean time line
+        (:meth:`clear_time`), so that a reset really resets: stamps older than the last
+        one are accepted again."""
+        reset = getattr(self, 'reset', None)
+        reply = reset() if callable(reset) else None
+        self.clear_time(now)
+        return reply

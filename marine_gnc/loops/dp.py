@@ -14,6 +14,10 @@ returns the commanded tau = [X, Y, N] (BODY) to publish with its stamp. It owns
   feedforward gate (:meth:`bias_usable`);
 - the step dt (:data:`FIRST_DT` for the first state, else ``min(t - t_prev, state_timeout)``);
 - the stale-state watchdog (zero tau once per tick), enable/disable and reset;
+- the restart after a state outage (the watchdog tripped, then a fresh state) and after a
+  clock jump backwards (:meth:`time_jump`): the reference restarts at rest at the current
+  estimate with the setpoint kept, so the way back is bounded by the reference model's
+  ``v_max`` and ``a_max``; the integrator keeps its force (see :meth:`_resume`);
 - the body velocity setpoint (``dp/velocity_setpoint``) of a velocity law (``fl_body``):
   shaped by a second reference model, with its own watchdog (see :meth:`on_velocity_setpoint`);
 - what ``/diagnostics`` reports (:meth:`status`), with the running law's own key/values
@@ -50,6 +54,10 @@ MAX_SCHEDULE = 600.0
 #: input names (the node's topics), for refusal counters
 STATE = 'state/odom'
 VELOCITY_SETPOINT = 'dp/velocity_setpoint'
+
+#: on the way back after a state outage the reference waits for a vessel that lags it by
+#: more than this (m): it restarts at rest where the vessel is (see DPControlLoop._govern)
+RETURN_LAG = 2.0
 
 #: a stopping velocity law holds position once |nu_d| is below this [m/s, m/s, rad/s]
 STOP_TOLERANCE = np.array([0.01, 0.01, math.radians(0.05)])
@@ -203,6 +211,8 @@ class DPControlLoop(Loop):
         self.scheduled: tuple[float, np.ndarray] | None = None   # a setpoint stamped ahead
         self.stale = False
         self.started = False       # reference initialized from a state
+        self.resume_pending = False  # restart the reference at the next state (time jump)
+        self.returning = False     # on the way back after an outage (the reference waits)
         self.tau = np.zeros(3)
         self.eta_d: np.ndarray | None = None
         self.last_error = ''
@@ -317,6 +327,7 @@ class DPControlLoop(Loop):
 
     def _set_setpoint(self, eta_r: np.ndarray) -> None:
         self.setpoint = eta_r
+        self.returning = False     # a new setpoint is a step of its own
         if self.started:
             self.ref.set_setpoint(eta_r)
         self.log.append(('info', f'setpoint N {eta_r[0]:.2f} m, E {eta_r[1]:.2f} m, '
@@ -393,6 +404,7 @@ class DPControlLoop(Loop):
         """Make the current position the setpoint and restart the reference there."""
         self.setpoint = np.array(eta, dtype=float)
         self.scheduled = None
+        self.returning = False
         self.ref.reset(self.setpoint)
         self.ref.set_setpoint(self.setpoint)
         self.log.append(('info', f'{why}: holding position N {eta[0]:.2f} m, E {eta[1]:.2f} m, '
@@ -474,11 +486,17 @@ class DPControlLoop(Loop):
         dt = FIRST_DT if self.state_stamp is None else min(t - self.state_stamp, timeout)
         self.eta, self.nu, self.state_stamp = eta, nu, t
         self.state_received = self._now
+        resume = self.stale or self.resume_pending
+        self.resume_pending = False
         if self.stale:
             self.stale = False
             self.log.append(('info', 'fresh state again: control resumed'))
         if not self.started:
             self._start_reference()
+        elif resume:
+            self._resume(nu)
+        elif self.returning:
+            self._govern(eta)
         if not self.enabled:
             return None
         # a velocity law's command (may switch it to position hold, restarting the reference)
@@ -499,8 +517,52 @@ class DPControlLoop(Loop):
         self.tau, self.eta_d = tau, eta_d
         return stamp, tau
 
+    def _resume(self, nu: np.ndarray) -> None:
+        """Continue after a state outage or a clock jump, from the state just accepted.
+
+        The reference restarts at rest at the estimate (position and heading), the setpoint
+        kept: the way back to it is shaped by the reference model, on a straight line with
+        ``v_max`` and ``a_max`` as speed and acceleration over ground
+        (:meth:`ReferenceModel3.restart`), and waits for a vessel that lags it
+        (:meth:`_govern`). The old reference, which went on to the setpoint while the
+        vessel drifted, would put the whole drift into the position error at once. A
+        velocity law's velocity reference restarts at the measured velocity.
+
+        The integrator is kept: its force, held in NED, balances the slowly varying
+        environment (current, mean wind and wave drift), which an outage of minutes does not
+        change, and the law clamps it to the force limits (so it is always a force the
+        thrusters can give); it was not updated during the outage (no state, no steps).
+        Zeroing it would let the environment push the vessel off again until the
+        integrator had wound up anew, over several integral times.
+        """
+        self.ref.restart(self.eta)
+        self.returning = True
+        if _is_velocity_law(self.law) and self.velocity_mode != 'position':
+            self.vref.reset(nu)
+        self.events['reference_restarts'] += 1
+
+    def _govern(self, eta: np.ndarray) -> None:
+        """On the way back after an outage: the reference waits for the vessel.
+
+        A vessel that lags the reference by more than :data:`RETURN_LAG` (it was still
+        drifting away when the state came back, its new estimate had not yet caught its
+        velocity, or it cannot follow against the weather) would be pulled after it by the
+        whole lag, faster than the reference moves; the reference restarts at rest where the
+        vessel is instead (North and East, the heading goes on). The return ends once the
+        vessel is within :data:`RETURN_LAG` of the setpoint.
+        """
+        sp = self.setpoint
+        if math.hypot(eta[0] - sp[0], eta[1] - sp[1]) <= RETURN_LAG:
+            self.returning = False
+            return
+        eta_d = self.ref.output()[0]
+        if math.hypot(eta[0] - eta_d[0], eta[1] - eta_d[1]) > RETURN_LAG:
+            self.ref.restart(eta, dofs=(0, 1))
+            self.events['reference_waits'] += 1
+
     def _start_reference(self) -> None:
         """Start the reference at the current state; hold it unless a setpoint is known."""
+        self.returning = False
         self.ref.reset(self.eta)
         if self.setpoint is None:
             self.setpoint = self.eta.copy()
@@ -542,6 +604,22 @@ class DPControlLoop(Loop):
             self.tau = np.zeros(3)
             return 'DP disabled: zero tau sent once', self.tau
         return f'DP already {"enabled" if self.enabled else "disabled"}', None
+
+    def on_time_jump(self, now: float) -> str:
+        """After the clock jumped backwards to ``now`` (:meth:`Loop.time_jump`, which has
+        cleared the stamps, the step dt and the watchdog timers): the reference restarts
+        at the next state as after an outage (:meth:`_resume`: the vessel may be anywhere
+        after a simulator restart), the integrator keeps its force, and a setpoint
+        scheduled for a stamp of the old time line is dropped."""
+        self._now = now
+        self.resume_pending = self.started
+        if self.scheduled is not None:
+            self.log.append(('info', f'setpoint scheduled for t = {self.scheduled[0]:.2f} s '
+                                     'dropped: the clock jumped back'))
+            self.scheduled = None
+        self.log.append(('info', f'clock jumped back to {now:.2f} s: stamps cleared, '
+                                 'reference restarts from the next state'))
+        return 'stamps cleared, reference restarts from the next state, integrator kept'
 
     def reset(self) -> str:
         """``~/reset``: clear the integrator and internal states, restart the reference."""
