@@ -11,7 +11,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 # Per-test limit (s) for pytest-timeout, when it is installed; closed-loop runs are the longest.
 PYTEST_TIMEOUT ?= 600
-PYTEST_ARGS ?=
+PYTEST_ARGS ?= --durations=30
 LINT_PATHS := marine_gnc test bench launch setup.py
 
 # ROS traffic of tests and demo stays on this machine.

@@ -1,31 +1,25 @@
-"""DP loop on a real ROS 2 Jazzy install: simulator, Kalman observer, DP controller, allocation.
+"""DP: supply vessel holding station in current, wind and waves (Kalman observer).
 
     ros2 launch marine_gnc dp_demo.launch.py law:=lqr
+    ros2 launch marine_gnc dp_demo.launch.py namespace:=vessel2   # a second vessel, own clock
 
-The simulator runs on the wall clock and publishes /clock; the other nodes use sim time.
-Then publish a setpoint on dp/setpoint (see README).
+Nodes: simulator, kalman_observer, dp_controller, allocation, with the parameter file
+config/params/dp_demo.yaml (the scenario runner starts the same nodes from the same file:
+config/scenarios/dp_demo.yaml).
+Arguments (defaults): namespace:="", vessel:=supply_vessel, law:=pid, real_time_factor:=1.0,
+lockstep:=false, params_file:=<share>/config/params/dp_demo.yaml.
+    law: pid | lqr | pd_bias | backstepping | backstepping_accel | wopc | fl_ned | fl_body |
+        adaptive_fl | wohc
+Every node is required: one that exits (a refused parameter, a vessel it cannot use) ends the
+launch with its reason. Then publish a setpoint on dp/setpoint (README).
+
+The description is built by marine_gnc.runs.use_cases.generate_launch_description, which
+imports launch and launch_ros (test/test_launch_files.py checks it without them).
 """
 
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from marine_gnc.runs.use_cases import generate_launch_description as _use_case
 
 
-def generate_launch_description() -> LaunchDescription:
-    law = LaunchConfiguration('law')
-    vessel = LaunchConfiguration('vessel')
-    sim_time = {'use_sim_time': True}
-    return LaunchDescription([
-        DeclareLaunchArgument('law', default_value='pid', description='pid or lqr'),
-        DeclareLaunchArgument('vessel', default_value='supply_vessel',
-                              description='file name in config/vessels/'),
-        Node(package='marine_gnc', executable='simulator', name='simulator', output='screen',
-             parameters=[{'vessel': vessel, 'publish_clock': True}]),
-        Node(package='marine_gnc', executable='kalman_observer', name='kalman_observer',
-             output='screen', parameters=[sim_time, {'vessel': vessel}]),
-        Node(package='marine_gnc', executable='dp_controller', name='dp_controller',
-             output='screen', parameters=[sim_time, {'vessel': vessel, 'law': law}]),
-        Node(package='marine_gnc', executable='allocation', name='allocation',
-             output='screen', parameters=[sim_time, {'vessel': vessel}]),
-    ])
+def generate_launch_description():
+    """The launch description of use case dp_demo."""
+    return _use_case('dp_demo')

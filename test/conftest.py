@@ -49,7 +49,8 @@ SLOW_MODULES = {
     'test_rrd_node.py', 'test_los_node.py', 'test_autopilot_node.py', 'test_simulator_node.py',
     'test_craft_simulator.py', 'test_bad_input_processes.py', 'test_setpoint_cli.py',
     'test_passive_observer_node.py', 'test_dp_fl_stack.py', 'test_first_hour.py',
-    'test_stack.py',
+    'test_stack.py', 'test_use_cases.py', 'test_two_vessels.py', 'test_lockstep_load.py',
+    'test_bounded_inputs.py', 'test_cli_startup.py',
 }
 #: Single in-process tests that take seconds (long closed loops)
 SLOW_TESTS = (

@@ -41,8 +41,8 @@ NODES = {
     'visualization': 'VisualizationNode',
 }
 #: topics every node may use (rclpy's own: logging, parameter events)
-COMMON_PUB = ('/rosout', '/parameter_events')
-COMMON_SUB = ('/parameter_events',)
+COMMON_PUB = ('/rosout', '/parameter_events', '/lockstep/report')
+COMMON_SUB = ('/parameter_events', '/lockstep/query')
 
 
 def graph_of(node_name: str, domain_id: int) -> dict:

@@ -1,5 +1,7 @@
 # DP demo and acceptance scenario of issue 2: supply vessel (Fossen Example 13.4) holding
 # station in current, wind and waves; four nodes in separate processes, lockstep sim time.
+# The nodes and their parameters: config/params/dp_demo.yaml (launch/dp_demo.launch.py starts
+# the same); the nodes below only add this run's own.
 #
 # Environment (the simulator's defaults): current 0.5 m/s from 45 deg, waves Hs 2.5 m / Tp 9 s
 # from 60 deg in the measurements, wind 10 m/s from 60 deg, slowly varying, with gusts.
@@ -10,12 +12,12 @@ duration: 600.0            # simulated seconds
 seed: 1
 lockstep: true
 real_time_factor: 100.0    # upper bound; lockstep runs as fast as the loop allows
+params: dp_demo            # config/params/dp_demo.yaml
 nodes:
   simulator:
     gnss_dropout_windows: [250.0, 280.0]
   kalman_observer: {}
-  dp_controller:
-    law: pid
+  dp_controller: {}
   allocation: {}
 timeline:
   - t: 20.0

@@ -1,7 +1,8 @@
 # Fossen (2011) §13.3.9 experiment in simulation: pd_bias (13.452) with the passive observer
 # (§11.4.1), no integral action. Supply vessel of Example 13.4 (the book's model ship scaled
-# 1:70 is a supply vessel too). Needs 'passive_observer' in marine_gnc.scenario.KNOWN_NODES
-# (issue 6 report); test/test_passive_dp.py runs the same timeline in-process.
+# 1:70 is a supply vessel too). The nodes and pd_bias with bias feedforward:
+# config/params/dp_passive.yaml (launch/dp_passive.launch.py); test/test_passive_dp.py runs
+# the same timeline in-process.
 #
 # 0-350 s no disturbance; 350 s wind step from about 30 deg off the port bow (heading -150
 # deg: wind from -180 deg); 800 s waves from the same direction; 1700 s both off. Angles in rad.
@@ -11,6 +12,7 @@ duration: 2000.0
 seed: 1
 lockstep: true
 real_time_factor: 100.0
+params: dp_passive         # config/params/dp_passive.yaml
 nodes:
   simulator:
     initial_state: [200.0, 325.0, -2.443460952792061, 0.0, 0.0, 0.0]   # -140 deg
@@ -23,9 +25,7 @@ nodes:
     wind_gust_std: 0.0
     wave_hs: 0.0
   passive_observer: {}
-  dp_controller:
-    law: pd_bias
-    bias_feedforward: true
+  dp_controller: {}
   allocation: {}
 timeline:
   - t: 1.0

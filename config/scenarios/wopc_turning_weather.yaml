@@ -3,13 +3,15 @@
 # from beta_e = 30 deg; the vessel starts 40 deg off the weather and turns its bow into it
 # without any wind sensor or bias feedforward, holding (N, E) = (0, 0). From 1500 s to 2100 s
 # the weather turns to 60 deg in 5 deg steps every 100 s. The heading in the setpoint is not
-# used by wopc. Angles in rad.
+# used by wopc. Angles in rad. The nodes and wopc (radius 20 m): config/params/wopc.yaml
+# (launch/wopc.launch.py).
 name: wopc_turning_weather
 description: "13.3.10 WOPC: bow into the weather from 30 deg, weather turns to 60 deg"
 duration: 2600.0
 seed: 1
 lockstep: true
 real_time_factor: 100.0
+params: wopc               # config/params/wopc.yaml
 nodes:
   simulator:
     initial_state: [0.0, 0.0, 1.2217304763960306, 0.0, 0.0, 0.0]    # 70 deg
@@ -25,9 +27,7 @@ nodes:
     wave_hs: 2.0
     wave_direction_from: 0.5235987755982988
   kalman_observer: {}
-  dp_controller:
-    law: wopc
-    wopc.radius: 20.0
+  dp_controller: {}
   allocation: {}
 timeline:
   - t: 1.0

@@ -13,6 +13,7 @@
             <topic>/ground_truth/odom</topic>
             <topic>/ground_truth/wave_motion</topic>
             <topic>/imu/data</topic>
+            <topic>/lockstep/query</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
             <topic>/wind/apparent</topic>
@@ -20,6 +21,7 @@
           <topics subscribe="ALLOW">
             <topic>/actuators/command</topic>
             <topic>/clock</topic>
+            <topic>/lockstep/report</topic>
             <topic>/sim/tau_ideal</topic>
           </topics>
           <services reply="ALLOW">
@@ -40,6 +42,7 @@
         <profile ns="/" node="kalman_observer">
           <topics publish="ALLOW">
             <topic>/diagnostics</topic>
+            <topic>/lockstep/report</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
             <topic>/state/bias</topic>
@@ -52,6 +55,7 @@
             <topic>/control/tau</topic>
             <topic>/gnss/fix</topic>
             <topic>/imu/data</topic>
+            <topic>/lockstep/query</topic>
           </topics>
           <services reply="ALLOW">
             <service>~describe_parameters</service>
@@ -71,6 +75,7 @@
         <profile ns="/" node="passive_observer">
           <topics publish="ALLOW">
             <topic>/diagnostics</topic>
+            <topic>/lockstep/report</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
             <topic>/state/bias</topic>
@@ -83,6 +88,7 @@
             <topic>/control/tau</topic>
             <topic>/gnss/fix</topic>
             <topic>/imu/data</topic>
+            <topic>/lockstep/query</topic>
           </topics>
           <services reply="ALLOW">
             <service>~describe_parameters</service>
@@ -103,6 +109,7 @@
           <topics publish="ALLOW">
             <topic>/control/tau</topic>
             <topic>/diagnostics</topic>
+            <topic>/lockstep/report</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
           </topics>
@@ -110,6 +117,7 @@
             <topic>/clock</topic>
             <topic>/dp/setpoint</topic>
             <topic>/dp/velocity_setpoint</topic>
+            <topic>/lockstep/query</topic>
             <topic>/state/bias</topic>
             <topic>/state/odom</topic>
           </topics>
@@ -134,6 +142,7 @@
             <topic>/actuators/command</topic>
             <topic>/allocation/achieved_tau</topic>
             <topic>/diagnostics</topic>
+            <topic>/lockstep/report</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
           </topics>
@@ -141,6 +150,7 @@
             <topic>/actuators/health</topic>
             <topic>/clock</topic>
             <topic>/control/tau</topic>
+            <topic>/lockstep/query</topic>
           </topics>
           <services reply="ALLOW">
             <service>~describe_parameters</service>
@@ -160,6 +170,7 @@
           <topics publish="ALLOW">
             <topic>/actuators/command</topic>
             <topic>/diagnostics</topic>
+            <topic>/lockstep/report</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
           </topics>
@@ -169,6 +180,7 @@
             <topic>/autopilot/speed</topic>
             <topic>/clock</topic>
             <topic>/imu/data</topic>
+            <topic>/lockstep/query</topic>
             <topic>/state/odom</topic>
           </topics>
           <services reply="ALLOW">
@@ -195,12 +207,14 @@
             <topic>/guidance/active_leg</topic>
             <topic>/guidance/along_track_error</topic>
             <topic>/guidance/cross_track_error</topic>
+            <topic>/lockstep/report</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
             <topic>/guidance/waypoints</topic>
+            <topic>/lockstep/query</topic>
             <topic>/state/odom</topic>
           </topics>
           <services reply="ALLOW">
@@ -221,6 +235,7 @@
           <topics publish="ALLOW">
             <topic>/actuators/command</topic>
             <topic>/diagnostics</topic>
+            <topic>/lockstep/report</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
           </topics>
@@ -228,6 +243,7 @@
             <topic>/autopilot/heading</topic>
             <topic>/clock</topic>
             <topic>/imu/data</topic>
+            <topic>/lockstep/query</topic>
             <topic>/state/odom</topic>
           </topics>
           <services reply="ALLOW">
@@ -249,6 +265,7 @@
         <profile ns="/" node="visualization">
           <topics publish="ALLOW">
             <topic>/diagnostics</topic>
+            <topic>/lockstep/report</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
             <topic>/visualization/markers</topic>
@@ -265,6 +282,7 @@
             <topic>/guidance/cross_track_error</topic>
             <topic>/guidance/los_point</topic>
             <topic>/guidance/waypoints</topic>
+            <topic>/lockstep/query</topic>
             <topic>/state/odom</topic>
           </topics>
           <services reply="ALLOW">
@@ -288,6 +306,7 @@
           <topics publish="ALLOW">
             <topic>/rosout</topic>
             <topic>/parameter_events</topic>
+            <topic>/lockstep/report</topic>
           </topics>
           <services reply="ALLOW">
             <service>~describe_parameters</service>
@@ -310,6 +329,7 @@
           <topics publish="ALLOW">
             <topic>/rosout</topic>
             <topic>/parameter_events</topic>
+            <topic>/lockstep/report</topic>
           </topics>
           <services reply="ALLOW">
             <service>~describe_parameters</service>

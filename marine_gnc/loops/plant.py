@@ -27,6 +27,9 @@ from marine_gnc.config import ConfigError, load_yaml, resolve
 from marine_gnc.environment.wave_loads import SPECTRA, roll_restoring, WaveRollMoment
 from marine_gnc.frames import finite as _finite
 from marine_gnc.loops.base import OK, WARN, Loop, Status
+# the datum parameters (degrees, the deprecated radians) and their rules, for the shells
+from marine_gnc.loops.datum import (  # noqa: F401
+    DATUM_DEG, DATUM_SPECS, datum_followers, datum_radians, resolve_datum)
 from marine_gnc.models.craft import Craft, load_craft
 from marine_gnc.models.vessel import load_vessel, VesselModel
 from marine_gnc.params import ParamSpec, check_values, defaults
@@ -71,7 +74,7 @@ STAMP_TOL = 1e-6
 #: the ``vessel`` parameter (declared first: the others depend on it)
 VESSEL_SPEC = ParamSpec('vessel', 'supply_vessel', 'vessel file in config/vessels/',
                         read_only=True)
-#: the parameter the node declares the datum (``datum_lat``, ``datum_lon``) before
+#: the parameter the node declares the datum (:data:`DATUM_SPECS`) before
 DATUM_BEFORE = 'gnss_rate'
 
 
@@ -98,8 +101,10 @@ def _time_specs() -> list[ParamSpec]:
                   'period'),
         ParamSpec('paused', False, 'hold simulated time (nothing steps or is published but '
                   '/clock)'),
-        ParamSpec('lockstep_timeout', 1.0, 'wall seconds to wait in lockstep before a counted '
-                  'miss', 's', lo=0.001, hi=60.0),
+        ParamSpec('lockstep_timeout', 1.0, 'opt-in: wall seconds to wait in lockstep before a '
+                  'counted miss, only when given (-p, params file, live); otherwise the '
+                  'simulator waits while the loop is alive (doc/lockstep.md)', 's',
+                  lo=0.001, hi=60.0),
     ]
 
 

@@ -157,9 +157,16 @@ class AllocationNode(c.GncNode):
         return _LEVELS[st.level], st.message, st.values
 
 
+def parameters(over: dict) -> tuple[list, str]:
+    """The allocation's parameters for ``--help`` (for the ``vessel`` given)."""
+    vessel = str(over.get(VESSEL_SPEC.name, VESSEL_SPEC.default))
+    return ([VESSEL_SPEC] + list(allocation_specs(load_vessel(vessel).layout)),
+            f'vessel {vessel}')
+
+
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc allocation``."""
-    return c.run(lambda: AllocationNode(), args)
+    return c.run(lambda: AllocationNode(), args, parameters, __doc__, 'allocation')
 
 
 if __name__ == '__main__':

@@ -30,13 +30,14 @@ import sys
 from marine_gnc.runs import analysis
 from marine_gnc.bags import BagError
 from marine_gnc.config import ConfigError
+from marine_gnc.nodes import cli
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``analyze``."""
-    ap = argparse.ArgumentParser(prog='analyze', description=__doc__.split('\n\n')[0],
-                                 epilog=__doc__.split('\n\n', 2)[2],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.ArgumentParser(prog='analyze', description=__doc__.split('\n\n')[0],
+                            epilog=__doc__.split('\n\n', 2)[2],
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('bag', help='bag directory (metadata.yaml and storage files)')
     ap.add_argument('--output', '-o', default=None, help='output directory (<bag>_analysis)')
     ap.add_argument('--window', type=float, nargs=2, default=None, metavar=('START', 'END'),

@@ -190,9 +190,20 @@ class Autopilot(c.GncNode):
         return st.level, st.message, st.values
 
 
+def parameters(over: dict) -> tuple[list, str]:
+    """The autopilot's parameters for ``--help``: the craft's, then the laws' (their
+    defaults from the control model identified at ``design_speed``)."""
+    vessel = str(over.get(core.VESSEL.name, core.VESSEL.default))
+    craft = core.load_autopilot_craft(vessel)
+    base = list(core.base_specs(craft, vessel))
+    speed = {s.name: s.default for s in base}['design_speed']
+    design = AutopilotDesign(craft, float(over.get('design_speed', speed)), vessel)
+    return [core.VESSEL] + base + list(core.design_specs(design)), f'vessel {vessel}'
+
+
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc autopilot``."""
-    return c.run(lambda: Autopilot(), args)
+    return c.run(lambda: Autopilot(), args, parameters, __doc__, 'autopilot')
 
 
 if __name__ == '__main__':

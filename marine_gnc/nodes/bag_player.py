@@ -37,6 +37,34 @@ from marine_gnc.bags import BagError, BagReader, header_stamp_ns
 from marine_gnc.config import ConfigError
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.bag_recorder import message_class
+from marine_gnc.params import ParamSpec
+
+#: the player's parameters (declared in this order; ``--help`` lists them)
+SPECS = (
+    ParamSpec('bag', '', 'bag directory to play (needed: the process exits 2 without it)',
+              read_only=True),
+    ParamSpec('rate', 1.0, 'playback speed factor', lo=1e-3, hi=1e4),
+    ParamSpec('publish_clock', False, 'publish /clock from the bag time', read_only=True),
+    ParamSpec('loop', False, 'start again at the end'),
+    ParamSpec('start_offset', 0.0, 'start this many seconds after the first message',
+              lo=0.0, read_only=True),
+    ParamSpec('topics', [''], 'topics to play (names as in the bag, leading / optional); '
+              'empty: all', read_only=True),
+    ParamSpec('remap', [''], 'extra remappings from:=to (names as in the bag)',
+              read_only=True),
+    ParamSpec('pace_topic', '', 'paced playback: input topic after which to wait',
+              read_only=True),
+    ParamSpec('pace_echo', '', 'paced playback: output topic whose stamp is awaited',
+              read_only=True),
+    ParamSpec('pace_timeout', 5.0, 'paced playback: longest wait per message (s)', lo=0.001),
+    ParamSpec('wait_for_subscribers', 0.0, 'wait up to this long (s) for every publisher to '
+              'have a subscriber before playing', lo=0.0, hi=600.0, read_only=True),
+    ParamSpec('start_delay', 0.0, 'wait this long (s) after that, so that the subscribers '
+              'have matched the publishers too (best-effort messages sent before are lost)',
+              lo=0.0, hi=600.0, read_only=True),
+    ParamSpec('exit_when_done', True, 'end the process at the end of the bag (never with '
+              'loop)', read_only=True),
+)
 
 
 def parse_remaps(entries: list[str]) -> dict[str, str]:
@@ -76,28 +104,7 @@ class BagPlayer(c.GncNode):
         ``require_bag``: refuse an empty ``bag`` (the executable) instead of idling."""
         super().__init__('bag_player', **kwargs)
         self.on_done = on_done
-        d = self.declare
-        d('bag', '', 'bag directory to play (needed: the process exits 2 without it)',
-          read_only=True)
-        d('rate', 1.0, 'playback speed factor', lo=1e-3, hi=1e4)
-        d('publish_clock', False, 'publish /clock from the bag time', read_only=True)
-        d('loop', False, 'start again at the end')
-        d('start_offset', 0.0, 'start this many seconds after the first message', lo=0.0,
-          read_only=True)
-        d('topics', [''], 'topics to play (names as in the bag, leading / optional); '
-          'empty: all', read_only=True)
-        d('remap', [''], 'extra remappings from:=to (names as in the bag)', read_only=True)
-        d('pace_topic', '', 'paced playback: input topic after which to wait', read_only=True)
-        d('pace_echo', '', 'paced playback: output topic whose stamp is awaited',
-          read_only=True)
-        d('pace_timeout', 5.0, 'paced playback: longest wait per message (s)', lo=0.001)
-        d('wait_for_subscribers', 0.0, 'wait up to this long (s) for every publisher to '
-          'have a subscriber before playing', lo=0.0, hi=600.0, read_only=True)
-        d('start_delay', 0.0, 'wait this long (s) after that, so that the subscribers have '
-          'matched the publishers too (best-effort messages sent before are lost)',
-          lo=0.0, hi=600.0, read_only=True)
-        d('exit_when_done', True, 'end the process at the end of the bag (never with loop)',
-          read_only=True)
+        self.declare_specs(SPECS)
         self.pace_topic = self.p('pace_topic')
         if self.pace_topic and not self.p('pace_echo'):
             raise ConfigError('<parameters>', 'pace_echo', 'needed with pace_topic')
@@ -267,7 +274,8 @@ class BagPlayer(c.GncNode):
 
 def main(args=None) -> int:
     """Entry point of ``bag_player``."""
-    return c.run(lambda: BagPlayer(on_done=c.STOP.set, require_bag=True), args)
+    return c.run(lambda: BagPlayer(on_done=c.STOP.set, require_bag=True), args,
+                 lambda over: (list(SPECS), ''), __doc__, 'bag_player')
 
 
 if __name__ == '__main__':

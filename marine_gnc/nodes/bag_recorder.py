@@ -42,9 +42,33 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from marine_gnc.bags import STORAGES, BagError, BagWriter, header_stamp_ns, qos_profile_dict
 from marine_gnc.config import ConfigError
 from marine_gnc.nodes import common as c
+from marine_gnc.params import ParamSpec
 
-#: Graph topics that are never recorded automatically.
-IGNORED = ('/rosout', '/parameter_events')
+#: the recorder's parameters (declared in this order; ``--help`` lists them)
+SPECS = (
+    ParamSpec('topics', [''], 'topics to record; empty: every topic of the namespace',
+              read_only=True),
+    ParamSpec('output', '', 'bag directory (must not exist); empty: bag_<UTC time>',
+              read_only=True),
+    ParamSpec('storage', 'mcap', 'storage plugin', choices=STORAGES, read_only=True),
+    ParamSpec('max_bag_size', 0, 'split after this many bytes (0: never)', lo=0,
+              read_only=True),
+    ParamSpec('max_bag_duration', 0.0, 'split after this many seconds (0: never)', lo=0.0,
+              read_only=True),
+    ParamSpec('stamp', 'receive', 'bag time: receive (node clock) or header (message stamp)',
+              choices=('receive', 'header'), read_only=True),
+    ParamSpec('queue_depth', 1000, 'subscription queue depth', lo=1, hi=100000,
+              read_only=True),
+    ParamSpec('discovery_period', 1.0, 'look for new topics this often (s)', lo=0.05,
+              hi=3600.0),
+    ParamSpec('flush_interval', 0.5, 'MCAP: write out and fsync the chunk in progress at '
+              'most this long (s, wall time) after its first message; a SIGKILL loses at '
+              'most 1.2 times this', lo=0.05, hi=60.0, read_only=True),
+)
+
+#: Graph topics that are never recorded automatically: rclpy's own, and the simulator's
+#: lockstep queries and the nodes' answers (marine_gnc.loops.lockstep).
+IGNORED = ('/rosout', '/parameter_events', c.LOCKSTEP_QUERY, c.LOCKSTEP_REPORT)
 
 
 def message_class(msgtype: str):
@@ -76,22 +100,7 @@ class BagRecorder(c.GncNode):
 
     def __init__(self, **kwargs):
         super().__init__('bag_recorder', **kwargs)
-        d = self.declare
-        d('topics', [''], 'topics to record; empty: every topic of the namespace',
-          read_only=True)
-        d('output', '', 'bag directory (must not exist); empty: bag_<UTC time>',
-          read_only=True)
-        d('storage', 'mcap', 'storage plugin', choices=STORAGES, read_only=True)
-        d('max_bag_size', 0, 'split after this many bytes (0: never)', lo=0, read_only=True)
-        d('max_bag_duration', 0.0, 'split after this many seconds (0: never)', lo=0.0,
-          read_only=True)
-        d('stamp', 'receive', 'bag time: receive (node clock) or header (message stamp)',
-          choices=('receive', 'header'), read_only=True)
-        d('queue_depth', 1000, 'subscription queue depth', lo=1, hi=100000, read_only=True)
-        d('discovery_period', 1.0, 'look for new topics this often (s)', lo=0.05, hi=3600.0)
-        d('flush_interval', 0.5, 'MCAP: write out and fsync the chunk in progress at most this '
-          'long (s, wall time) after its first message; a SIGKILL loses at most 1.2 times '
-          'this', lo=0.05, hi=60.0, read_only=True)
+        self.declare_specs(SPECS)
         self.wanted = [self.resolve_topic_name(t) for t in self.p('topics') if t]
         out = self.p('output') or time.strftime('bag_%Y_%m_%d-%H_%M_%S', time.gmtime())
         try:
@@ -195,7 +204,8 @@ class BagRecorder(c.GncNode):
 
 def main(args=None) -> int:
     """Entry point of ``bag_recorder``."""
-    return c.run(lambda: BagRecorder(), args)
+    return c.run(lambda: BagRecorder(), args, lambda over: (list(SPECS), ''), __doc__,
+                 'bag_recorder')
 
 
 if __name__ == '__main__':

@@ -20,13 +20,14 @@ import argparse
 import sys
 
 from marine_gnc.bags import BagError, recover_bag
+from marine_gnc.nodes import cli
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``bag_recover``."""
-    ap = argparse.ArgumentParser(prog='bag_recover', description=__doc__.split('\n\n')[0],
-                                 epilog=__doc__.split('\n\n', 2)[2],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.ArgumentParser(prog='bag_recover', description=__doc__.split('\n\n')[0],
+                            epilog=__doc__.split('\n\n', 2)[2],
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('bag', help='bag directory (the MCAP files a recorder left)')
     ap.add_argument('--keep-original', action='store_true',
                     help='keep each rewritten file as <file>.unfinished')

@@ -28,12 +28,13 @@ import numpy as np
 
 from marine_gnc import capability as cap
 from marine_gnc.models.vessel import load_vessel
+from marine_gnc.nodes import cli
 
 PROG = 'capability'
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
+    ap = cli.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
     ap.add_argument('--vessel', default='supply_vessel', help='vessel name or YAML path')
     ap.add_argument('--output', '-o', default='runs/capability', help='output directory')
     ap.add_argument('--table', default='beaufort',

@@ -24,12 +24,13 @@ from pathlib import Path
 import sys
 
 from marine_gnc import capability_l3 as l3
+from marine_gnc.nodes import cli
 
 PROG = 'capability_l3'
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
+    ap = cli.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
     ap.add_argument('--scenario', default='dp_demo', help='base scenario (timeline emptied)')
     ap.add_argument('--directions', type=float, nargs='+', default=[0.0, 90.0, 180.0, 270.0],
                     help='environment directions (deg from, relative to the bow)')

@@ -13,6 +13,7 @@ from collections import Counter
 import math
 import os
 import signal
+import struct
 import sys
 import threading
 from typing import Any, Callable
@@ -25,12 +26,18 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy, qos_profile_sensor_data)
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import UInt64
 
 from marine_gnc.config import ConfigError
 # The conversions are pure (marine_gnc.frames); re-exported here for the node shells.
@@ -39,6 +46,7 @@ from marine_gnc.frames import (  # noqa: F401
     imu_attitude_rates, is_frd, is_ned, navsat_to_ned, odom_to_eta_nu, pose_to_eta,
     quat_to_rotation, quat_xyzw, stamp_to_sec, world_position, wrench_to_tau)
 from marine_gnc.loops.base import HoldOne, Refused, StampGuard, Watchdog  # noqa: F401
+from marine_gnc.loops.lockstep import encode as encode_report, NONE as NO_STAMP, Report
 
 # --------------------------------------------------------------------------- topics and frames
 GNSS = 'gnss/fix'
@@ -90,6 +98,138 @@ LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 
 # index of surge, sway, yaw in a 6-DOF vector / a 6x6 ROS covariance (x, y, z, roll, pitch, yaw)
 DOF3 = (0, 1, 5)
+
+# --------------------------------------------------------------------------- lockstep progress
+#: The simulator's query (a wave id, std_msgs/UInt64) and every node's answer
+#: (diagnostic_msgs/DiagnosticStatus: name = node, hardware_id = wave, values = the report of
+#: :func:`marine_gnc.loops.lockstep.encode`); see :mod:`marine_gnc.loops.lockstep`.
+LOCKSTEP_QUERY = '/lockstep/query'
+LOCKSTEP_REPORT = '/lockstep/report'
+#: Liveliness lease of the report writers (s): a node that is gone (also SIGKILL) is seen by
+#: the simulator within about this long (DDS, independent of the node's Python thread).
+LIVELINESS_LEASE = 0.5
+LOCKSTEP_QUERY_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                history=HistoryPolicy.KEEP_LAST,
+                                durability=DurabilityPolicy.VOLATILE)
+LOCKSTEP_REPORT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                 history=HistoryPolicy.KEEP_LAST,
+                                 durability=DurabilityPolicy.VOLATILE,
+                                 liveliness=LivelinessPolicy.AUTOMATIC,
+                                 liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE))
+
+
+def _type_name(msg_type) -> str:
+    """``pkg/Type`` of a message class."""
+    return f'{msg_type.__module__.split(".")[0]}/{msg_type.__name__}'
+
+
+def _stamp_reader(msg_type) -> Callable[[Any], int] | None:
+    """Function msg -> header stamp (ns) for a type with a header (``/clock``: the clock),
+    else None (an unstamped type is not tracked by the lockstep progress)."""
+    fields = getattr(msg_type, 'get_fields_and_field_types', lambda: {})()
+    if fields.get('header') == 'std_msgs/Header':
+        def read(m) -> int:
+            st = m.header.stamp
+            return st.sec * 1_000_000_000 + st.nanosec
+        return read
+    if fields.get('clock') == 'builtin_interfaces/Time':
+        return lambda m: m.clock.sec * 1_000_000_000 + m.clock.nanosec
+    return None
+
+
+def _raw_stamp(data: bytes) -> int:
+    """Header stamp (ns) from the CDR bytes of a message that starts with a header."""
+    order = '<' if data[1] == 1 else '>'
+    sec, nsec = struct.unpack_from(order + 'iI', data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+# --------------------------------------------------------------------------- input bounds
+#: Largest serialized input any subscription takes (bytes); refused before deserialization.
+MAX_MESSAGE_BYTES = 1 << 20
+#: Per type: a larger byte bound (a route of MAX_PATH_POSES poses).
+MESSAGE_BYTES = {'nav_msgs/Path': 4 << 20}
+#: Longest string field (characters: frame ids, names, diagnostic texts).
+MAX_STRING = 4096
+#: Longest sequence field (elements), unless SEQUENCE_BOUNDS says otherwise.
+MAX_SEQUENCE = 10_000
+#: Poses of a route (nav_msgs/Path on guidance/waypoints).
+MAX_PATH_POSES = 10_000
+#: Actuators of one command (sensor_msgs/JointState name/position/velocity/effort).
+MAX_JOINTS = 256
+#: (type, field) -> largest length of that sequence field.
+SEQUENCE_BOUNDS = {
+    ('sensor_msgs/JointState', 'name'): MAX_JOINTS,
+    ('sensor_msgs/JointState', 'position'): MAX_JOINTS,
+    ('sensor_msgs/JointState', 'velocity'): MAX_JOINTS,
+    ('sensor_msgs/JointState', 'effort'): MAX_JOINTS,
+    ('nav_msgs/Path', 'poses'): MAX_PATH_POSES,
+    ('diagnostic_msgs/DiagnosticArray', 'status'): 1000,
+    ('diagnostic_msgs/DiagnosticStatus', 'values'): 1000,
+}
+_CHECKS: dict = {}
+
+
+def _message_class(name: str):
+    import importlib
+    pkg, _, typ = name.partition('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), typ)
+
+
+def _field_checks(msg_type, prefix: tuple = (), depth: int = 0) -> list:
+    """(attribute path, kind, bound, label) of every string and sequence field of
+    ``msg_type`` and of its nested (non-sequence) messages."""
+    tname = _type_name(msg_type)
+    out = []
+    for fname, ftype in msg_type.get_fields_and_field_types().items():
+        path = prefix + (fname,)
+        label = '.'.join(path)
+        if ftype.startswith('sequence<'):
+            bound = SEQUENCE_BOUNDS.get((tname, fname), MAX_SEQUENCE)
+            out.append((path, 'sequence', bound, label))
+        elif ftype in ('string', 'wstring') or ftype.startswith(('string<', 'wstring<')):
+            out.append((path, 'string', MAX_STRING, label))
+        elif '/' in ftype and '[' not in ftype and depth < 4:
+            out += _field_checks(_message_class(ftype), path, depth + 1)
+    return out
+
+
+def input_bound_reason(msg: Any, msg_type) -> str | None:
+    """Reason to refuse a deserialized input that exceeds a bound (a sequence longer than
+    its :data:`SEQUENCE_BOUNDS` / :data:`MAX_SEQUENCE`, a string longer than
+    :data:`MAX_STRING`), else None."""
+    checks = _CHECKS.get(msg_type)
+    if checks is None:
+        checks = _CHECKS[msg_type] = _field_checks(msg_type)
+    for path, kind, bound, label in checks:
+        v = msg
+        for a in path:
+            v = getattr(v, a)
+        n = len(v)
+        if n > bound:
+            unit = 'elements' if kind == 'sequence' else 'characters'
+            return (f'{label} has {n} {unit}, above the bound {bound} of '
+                    f'{_type_name(msg_type)}')
+    return None
+
+
+def byte_bound(msg_type) -> int:
+    """Largest serialized size of ``msg_type`` a subscription takes (bytes)."""
+    return MESSAGE_BYTES.get(_type_name(msg_type), MAX_MESSAGE_BYTES)
+
+
+class _NotingPublisher(Publisher):
+    """A publisher that keeps the stamp of the newest message it sent (the node's lockstep
+    progress report); set up by :meth:`GncNode.create_publisher`."""
+
+    def publish(self, msg) -> None:
+        super().publish(msg)
+        self.note_sent(msg)
+
+    def note_sent(self, msg) -> None:
+        """Record ``msg`` as sent (also called for an intra-process delivery)."""
+        sent, topic, read = self._gnc_note
+        sent[topic] = _raw_stamp(msg) if isinstance(msg, bytes) else read(msg)
 
 
 # --------------------------------------------------------------------------- time
@@ -165,6 +305,56 @@ def loop_views(*names: str):
 # --------------------------------------------------------------------------- base node
 Validator = Callable[[Any], 'str | None']
 
+#: ``datum_lat``/``datum_lon`` (:meth:`GncNode.declare_datum`)
+# datum_lat_deg, datum_lon_deg (deg) and the deprecated radian datum_lat, datum_lon
+from marine_gnc.loops.datum import DATUM_SPECS, datum_followers, resolve_datum  # noqa: E402
+
+
+def _kind(default: Any) -> str:
+    if isinstance(default, bool):
+        return 'a bool (true/false)'
+    if isinstance(default, int):
+        return 'an integer'
+    if isinstance(default, float):
+        return 'a float'
+    if isinstance(default, str):
+        return 'a string'
+    if isinstance(default, (list, tuple)):
+        inner = _kind(default[0]).split(' ', 1)[-1] if default else 'value'
+        return f'a list of {inner.split(" (")[0]}s'
+    return 'any value'
+
+
+def allowed_text(default: Any, lo: float | None = None, hi: float | None = None,
+                 choices: tuple | list | None = None) -> str:
+    """What a parameter accepts, for a one-line refusal: the choices, the range or the
+    type."""
+    if choices:
+        return f'one of {list(choices)}'
+    if lo is not None or hi is not None:
+        return (f'{_kind(default)} in [{"-inf" if lo is None else lo}, '
+                f'{"inf" if hi is None else hi}]')
+    return _kind(default)
+
+
+def refusal_text(value: Any, exc: Exception, allowed: str, name: str = '') -> str:
+    """One line for a start-up value rclpy refused: the value, why (rclpy's reason without
+    its boilerplate) and what is allowed."""
+    import re
+    text = ' '.join(str(exc).split())
+    why = text.split('Reason: ', 1)[-1] if 'Reason: ' in text else text
+    if name:
+        why = why.removesuffix(f': {name}').removeprefix(f'{name}: ')
+    typed = re.search(r"of type '(\w+)', expecting type '(\w+)'", why)
+    if typed:
+        why = f'of type {typed.group(1)}, expecting {typed.group(2)}'
+    elif 'must be one of' in why:
+        why = 'not one of the allowed values'
+    elif 'out of range' in why:
+        why = 'out of range'
+    shown = repr(value) if value is not None else 'the value given'
+    return f'{shown} refused ({why}); allowed: {allowed}'
+
 
 class GncNode(Node):
     """Base class of every marine_gnc node.
@@ -176,20 +366,183 @@ class GncNode(Node):
     Subclasses override :meth:`validate_parameters` (may refuse a change, e.g. a design that
     fails) and :meth:`apply_parameters` (act on an accepted change), and
     :meth:`diagnostic_status`.
+
+    Every subscription is bounded (:meth:`create_subscription`): an input larger than
+    :data:`MAX_MESSAGE_BYTES` (per type :data:`MESSAGE_BYTES`) is refused before it is
+    deserialized, one with a sequence or string longer than its bound
+    (:data:`SEQUENCE_BOUNDS`, :data:`MAX_SEQUENCE`, :data:`MAX_STRING`) before its callback
+    runs: counted under ``refused <topic>`` with the reason logged, and the node goes on.
+    Every node answers the simulator's lockstep queries (:data:`LOCKSTEP_QUERY`) with the
+    stamps of the newest messages it received and sent (:mod:`marine_gnc.loops.lockstep`).
     """
 
+    #: answer the simulator's lockstep queries (the simulator itself does not)
+    LOCKSTEP_REPORTS = True
+
     def __init__(self, node_name: str, **kwargs: Any):
+        # before Node.__init__: it creates a publisher (parameter events) and, with sim
+        # time, the /clock subscription through the overrides below
+        self._recv: dict[str, int] = {}     # stamped topic -> newest stamp received (ns)
+        self._sent: dict[str, int] = {}     # stamped topic -> newest stamp sent (ns)
+        self._stamped_subs: list = []
+        self._stamped_pubs: list = []
         super().__init__(node_name, **kwargs)
         self._validators: dict[str, Validator] = {}
+        #: list parameters by name: their declared type (an empty list of any type is taken)
+        self._list_types: dict[str, Parameter.Type] = {}
+        self._datum = False
         self._ready = False
         self.refused: Counter = Counter()
         self._stamps = StampGuard()     # the loops' stamp rule, for inputs the shell checks
+        self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics)
+        # A backwards jump of the clock (a restarted simulator, a looping bag): the loop's
+        # time line restarts (Loop.time_jump) instead of refusing every newer-but-smaller stamp.
+        self._time_jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                          on_clock_change=False),
+            post_callback=self._on_time_jump)
+        self.time_jumps = 0
+        if self.LOCKSTEP_REPORTS:
+            self._report_pub = self.create_publisher(DiagnosticStatus, LOCKSTEP_REPORT,
+                                                     LOCKSTEP_REPORT_QOS)
+            self.create_subscription(UInt64, LOCKSTEP_QUERY, self._on_lockstep_query,
+                                     LOCKSTEP_QUERY_QOS)
+
+    # ----- bounded, tracked inputs and outputs
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        """As rclpy's; a publisher of a stamped type also keeps the stamp of the newest
+        message it sent (the lockstep progress report)."""
+        read = _stamp_reader(msg_type) if topic != DIAGNOSTICS else None
+        if read is None or kwargs.get('publisher_class', Publisher) is not Publisher:
+            return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        kwargs['publisher_class'] = _NotingPublisher
+        pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        self._sent.setdefault(pub.topic_name, NO_STAMP)
+        pub._gnc_note = (self._sent, pub.topic_name, read)
+        self._stamped_pubs.append(pub)
+        return pub
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, *, raw=False,
+                            **kwargs):
+        """As rclpy's, bounded (see the class docstring) and tracked (the stamp of the
+        newest message received goes into the lockstep report).
+
+        The subscription takes the serialized message and deserializes it only below the
+        byte bound (a 10 MB message costs a length check, not seconds of Python objects);
+        ``raw=True`` (the recorder) hands the bytes on unbounded. ``sub.typed_callback``
+        takes a message object (the intra-process delivery of ``stack``).
+        """
+        read = _stamp_reader(msg_type)
+        recv = self._recv
+        cell = ['']            # the resolved topic name, known once the subscription is
+
+        if raw:
+            if read is None:
+                return super().create_subscription(msg_type, topic, callback, qos_profile,
+                                                   raw=True, **kwargs)
+
+            def on_raw(data: bytes) -> None:
+                recv[cell[0]] = _raw_stamp(data)
+                callback(data)
+            sub = super().create_subscription(msg_type, topic, on_raw, qos_profile, raw=True,
+                                              **kwargs)
+            return self._track(sub, cell)
+        limit = byte_bound(msg_type)
+
+        def on_msg(msg) -> None:
+            if read is not None:
+                recv[cell[0]] = read(msg)
+            reason = input_bound_reason(msg, msg_type)
+            if reason:
+                return self._refuse_input(topic, reason)
+            callback(msg)
+
+        def on_bytes(data: bytes) -> None:
+            if len(data) > limit:
+                if read is not None and len(data) >= 12:
+                    recv[cell[0]] = _raw_stamp(data)
+                return self._refuse_input(
+                    topic, f'{len(data)} bytes, above the bound {limit} bytes of '
+                    f'{_type_name(msg_type)}')
+            on_msg(deserialize_message(data, msg_type))
+
+        sub = super().create_subscription(msg_type, topic, on_bytes, qos_profile, raw=True,
+                                          **kwargs)
+        sub.typed_callback = on_msg
+        return self._track(sub, cell) if read is not None else sub
+
+    def _track(self, sub, cell: list):
+        """Register a stamped subscription in the lockstep report."""
+        cell[0] = sub.topic_name
+        self._recv.setdefault(sub.topic_name, NO_STAMP)
+        self._stamped_subs.append(sub)
+        return sub
+
+    def _refuse_input(self, topic: str, reason: str) -> None:
+        """An input over its bound: counted and logged as any refusal (``refuse``)."""
+        if hasattr(self, 'refused'):
+            self.refuse(topic, reason)
+
+    def _on_lockstep_query(self, msg: UInt64) -> None:
+        """Answer a lockstep wave: the newest stamps received and sent, and the publishers
+        each stamped subscription has matched."""
+        matched: dict[str, int] = {}
+        for sub in self._stamped_subs:
+            t = sub.topic_name
+            matched[t] = max(matched.get(t, 0), sub.get_publisher_count())
+        readers: dict[str, int] = {}
+        for pub in self._stamped_pubs:
+            t = pub.topic_name
+            readers[t] = max(readers.get(t, 0), pub.get_subscription_count())
+        rep = Report(self.get_fully_qualified_name(), int(msg.data), dict(self._recv),
+                     dict(self._sent), matched, readers)
+        st = DiagnosticStatus(name=rep.node, hardware_id=str(rep.wave))
+        st.values = [KeyValue(key=k, value=v) for k, v in encode_report(rep)]
+        self._report_pub.publish(st)
 
     # ----- parameters
+    # ----- the time line
+    def _restart_time_line(self, jumped: bool) -> str:
+        """Forget every stamp seen (the shell's and the loop's): after a backwards clock jump
+        (``Loop.time_jump``: also the loop's own restart) or a ``~/reset``
+        (``Loop.clear_time``, after the node's own reset)."""
+        now = self.now_sec()
+        self._stamps = StampGuard()
+        for name in ('_recv', '_sent'):      # the lockstep progress report's stamps
+            if hasattr(self, name):
+                setattr(self, name, {k: NO_STAMP for k in getattr(self, name)})
+        loop = getattr(self, 'loop', None)
+        reply = ''
+        if jumped and hasattr(loop, 'time_jump'):
+            reply = loop.time_jump(now) or ''
+        elif hasattr(loop, 'clear_time'):
+            loop.clear_time(now)
+        if isinstance(getattr(loop, 'log', None), list):
+            self.drain(loop)
+        return reply
+
+    def _on_time_jump(self, jump) -> None:
+        back = -jump.delta.nanoseconds * 1e-9
+        self.time_jumps += 1
+        reply = self._restart_time_line(jumped=True)
+        self.log('warn', f'clock jumped back by {back:.3f} s to {self.now_sec():.3f} s: time '
+                 f'line restarted{": " + reply if reply else ""}')
+
+    def create_service(self, srv_type, srv_name, callback, **kwargs):
+        """As rclpy's; ``~/reset`` also clears the stamp history after the node's reset."""
+        if srv_name == '~/reset':
+            inner = callback
+
+            def callback(request, response):
+                response = inner(request, response)
+                self._restart_time_line(jumped=False)
+                return response
+        return super().create_service(srv_type, srv_name, callback, **kwargs)
+
     def declare(self, name: str, default: Any, description: str, *,
                 lo: float | None = None, hi: float | None = None,
                 choices: tuple | list | None = None, validator: Validator | None = None,
@@ -227,10 +580,24 @@ class GncNode(Node):
             return None
 
         self._validators[name] = check
-        value = self.declare_parameter(name, default, desc).value
+        allowed = allowed_text(default, lo, hi, choices)
+        try:
+            value = self.declare_parameter(name, default, desc).value
+        except ParameterException as exc:
+            given = self._parameter_overrides.get(name)
+            raise ConfigError('<parameters>', name, refusal_text(
+                given.value if given is not None else None, exc, allowed, name)) from exc
+        if isinstance(default, list):
+            self._list_types[name] = Parameter(name, value=default).type_
+            if value is None:
+                # ``-p name:=[]`` and ``name: []`` in a params file come without a type: the
+                # empty list of the declared type
+                self.set_parameters([Parameter(name, self._list_types[name], [])])
+                value = []
         reason = check(value)
         if reason:
-            raise ConfigError('<parameters>', name, reason)
+            raise ConfigError('<parameters>', name,
+                              f'{value!r} refused ({reason}); allowed: {allowed}')
         return value
 
     def declare_spec(self, spec) -> Any:
@@ -262,6 +629,26 @@ class GncNode(Node):
 
     def apply_parameters(self, changes: dict[str, Any]) -> None:
         """Hook: act on an accepted set of changes (subclasses)."""
+
+    def _pre_set_parameters(self, params: list) -> list:
+        """Before rclpy checks types: an empty list (``ros2 param set NODE NAME "[]"`` sends
+        an empty *bool* array) becomes the empty list of the parameter's declared type; a
+        change of the datum in one unit also sets the other (``datum_followers``)."""
+        out = []
+        for prm in params:
+            t = self._list_types.get(prm.name)
+            v = prm.value
+            if t is not None and (prm.type_ == Parameter.Type.NOT_SET or (
+                    v is not None and not isinstance(v, (str, bytes)) and
+                    hasattr(v, '__len__') and len(v) == 0)):
+                prm = Parameter(prm.name, t, [])
+            out.append(prm)
+        if self._datum:
+            given = {p.name: p.value for p in out if p.name.startswith('datum_')}
+            if given:
+                out += [Parameter(k, value=float(v))
+                        for k, v in datum_followers(given).items() if k not in given]
+        return out
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {}
@@ -328,12 +715,21 @@ class GncNode(Node):
             self.log(*loop.log.pop(0))
 
     def declare_datum(self) -> None:
-        """``datum_lat``/``datum_lon``: the origin of ``map_ned`` (simulator and observers
-        must share it)."""
-        self.declare('datum_lat', DEFAULT_DATUM_LAT, 'latitude of the map_ned origin (rad)',
-                     lo=-1.57, hi=1.57)
-        self.declare('datum_lon', DEFAULT_DATUM_LON, 'longitude of the map_ned origin (rad)',
-                     lo=-math.pi, hi=math.pi)
+        """``datum_lat_deg``/``datum_lon_deg``: the origin of ``map_ned`` in degrees, as
+        NavSatFix gives positions (simulator and observers must share it); ``datum_lat``/
+        ``datum_lon`` are their deprecated radian copies: set either, the other follows
+        (:func:`marine_gnc.loops.datum.resolve_datum`)."""
+        given = self.declare_specs(DATUM_SPECS)
+        try:
+            fixed = resolve_datum(given)
+        except ValueError as exc:
+            raise ConfigError('<parameters>', 'datum_lat_deg', str(exc)) from exc
+        changed = [Parameter(k, value=v) for k, v in fixed.items() if v != given[k]]
+        if changed:
+            self.get_logger().warning('datum_lat/datum_lon (rad) are deprecated: use '
+                                      'datum_lat_deg/datum_lon_deg (deg)')
+            self.set_parameters(changed)
+        self._datum = True
 
     def merged(self, keys, changes: dict) -> dict:
         """Current values of ``keys`` with the pending ``changes`` applied (for validating a
@@ -426,11 +822,65 @@ def init_process(args: list[str] | None = None) -> None:
     running (a publish then raises, a take fails); the process may then exit 1. Here the
     signal only sets :data:`STOP`; the main thread leaves its loop, destroys the node and
     shuts rclpy down itself, in that order.
+
+    Raises
+    ------
+    ConfigError
+        rcl refused the command line (a ``--params-file`` that cannot be read or parsed,
+        a malformed ``-p``): one line naming the argument.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    # rcl logs its own line ("Failed to parse global arguments") before it raises; the
+    # ConfigError below says it all on one line, so rcl's stderr is held back meanwhile
+    import tempfile
+    with tempfile.TemporaryFile() as held:
+        fd = os.dup(2)
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            error = None
+        except RuntimeError as exc:     # rclpy's RCLError
+            error = exc
+        finally:
+            os.dup2(fd, 2)
+            os.close(fd)
+        if error is None:
+            held.seek(0)
+            text = held.read()
+            if text:                    # anything else rcl said goes out as it was
+                os.write(2, text)
+    if error is not None:
+        raise ConfigError('<command line>', *rcl_argument_error(str(error))) from None
     STOP.clear()
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
+
+
+def rcl_argument_error(text: str) -> tuple[str, str]:
+    """(argument, reason) of rcl's refusal of a command line, without its source
+    locations (``, at /project/src/...``)."""
+    import re
+    text = ' '.join(text.split())
+    m = re.search(r"Couldn't parse params file: '--params-file (.*?)'\. Error: (.*)", text)
+    if m:
+        reason = re.sub(r',? at [^ ,]+:\d+', '', m.group(2)).strip()
+        return '--params-file', f'{m.group(1)}: {reason} (allowed: a readable YAML file ' \
+                                f'with <node>: {{ros__parameters: {{name: value}}}} sections)'
+    reason = re.sub(r',? at [^ ,]+:\d+', '', text.split('failed to initialize rcl: ')[-1])
+    return '--ros-args', reason.strip()
+
+
+def exit_now(code: int) -> None:
+    """End the process with ``code`` after a clean shutdown (node destroyed, rclpy shut
+    down), without the interpreter's finalization: tearing down numpy, scipy and the DDS
+    libraries took 0.3-0.5 s more, and a simulator must end within 1 s of SIGINT."""
+    import logging
+    logging.shutdown()
+    for f in (sys.stdout, sys.stderr):
+        try:
+            f.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 def running(context=None) -> bool:
@@ -466,16 +916,76 @@ def build_node(node_factory: Callable[[], Node]) -> Node:
         raise ConfigError('<parameters>', name, text or name) from exc
 
 
-def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
+def ros_overrides(argv: list[str]) -> dict[str, Any]:
+    """The ``-p name:=value`` pairs of a command line (values as YAML), for ``--help``."""
+    import yaml
+    out: dict[str, Any] = {}
+    for a, b in zip(argv, argv[1:]):
+        if a in ('-p', '--param') and ':=' in b:
+            name, _, text = b.partition(':=')
+            try:
+                out[name] = yaml.safe_load(text)
+            except yaml.YAMLError:
+                out[name] = text
+    return out
+
+
+def wants_help(argv: list[str] | None) -> bool:
+    """True when the command line (ROS arguments removed) asks for ``-h``/``--help``."""
+    argv = list(sys.argv if argv is None else argv)
+    try:
+        rest = rclpy.utilities.remove_ros_args(argv)[1:]
+    except RuntimeError:        # rcl refuses the ROS arguments: init_process says why
+        rest = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    return any(a in ('-h', '--help') for a in rest)
+
+
+def help_text(prog: str, doc: str, specs: list | tuple, note: str = '') -> str:
+    """``--help`` of a node executable: what it does (the module docstring's first
+    paragraph) and its parameters from their ParamSpecs (default, unit, range, meaning)."""
+    from marine_gnc.params import format_value
+    summary = ' '.join((doc or '').strip().split('\n\n')[0].split())
+    lines = [summary, '',
+             f'usage: ros2 run marine_gnc {prog} [--ros-args [-p NAME:=VALUE ...] '
+             f'[--params-file FILE]]', '',
+             f'parameters{f" ({note})" if note else ""}:']
+    width = max([len(s.name) for s in specs] + [4])
+    for s in specs:
+        rng = allowed_text(s.default, s.lo, s.hi, s.choices)
+        unit = f' {s.unit}' if s.unit else ''
+        ro = ', read-only' if s.read_only else ''
+        value = format_value(s.default).strip('`')
+        lines.append(f'  {s.name:<{width}}  {value}{unit}  ({rng}{ro})')
+        lines.append(f'  {"":<{width}}  {s.description}')
+    lines += ['', 'A value refused at start-up ends the node with one line naming it '
+              '(exit code 2).']
+    return '\n'.join(lines)
+
+
+def run(node_factory: Callable[[], Node], args: list[str] | None = None,
+        parameters: Callable[[dict], tuple[list, str]] | None = None,
+        doc: str = '', prog: str = '') -> int:
     """Init rclpy, spin one node until SIGINT/SIGTERM, shut down cleanly; return exit code.
 
-    A configuration error (bad YAML, bad parameter) is printed with file and key and gives
-    exit code 2.
+    A configuration error (bad YAML, bad parameter, a params file that cannot be read) is
+    printed on one line with file and key and gives exit code 2. ``--help`` prints ``doc``'s
+    summary and the parameters ``parameters(overrides)`` gives ((specs, note); overrides:
+    the ``-p`` values, e.g. the vessel) and exits 0 without starting a node.
     """
-    init_process(args)
+    argv = list(sys.argv if args is None else args)
+    if wants_help(argv):
+        try:
+            specs, note = parameters(ros_overrides(argv)) if parameters else ([], '')
+        except ValueError as exc:
+            print(f'configuration error: {exc}', file=sys.stderr)
+            return 2
+        print(help_text(prog or os.path.basename(argv[0]).removesuffix('.py'), doc, specs,
+                        note))
+        return 0
     node = None
     code = 0
     try:
+        init_process(args)
         node = build_node(node_factory)
         executor = make_executor()
         executor.add_node(node)

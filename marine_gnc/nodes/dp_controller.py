@@ -229,9 +229,15 @@ class DPController(c.GncNode):
         return st.level, st.message, st.values
 
 
+def parameters(over: dict) -> tuple[list, str]:
+    """The controller's parameters for ``--help`` (every law's, for the ``vessel`` given)."""
+    vessel = str(over.get(VESSEL.name, VESSEL.default))
+    return [VESSEL] + list(parameter_specs(load_vessel(vessel))), f'vessel {vessel}'
+
+
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc dp_controller``."""
-    return c.run(lambda: DPController(), args)
+    return c.run(lambda: DPController(), args, parameters, __doc__, 'dp_controller')
 
 
 if __name__ == '__main__':

@@ -65,6 +65,15 @@ from marine_gnc.loops.base import Refused
 from marine_gnc.loops.observer import Estimate, observer_params, ObserverLoop
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
+from marine_gnc.params import ParamSpec
+
+#: the ``vessel`` parameter of both observers
+VESSEL = ParamSpec('vessel', 'supply_vessel', 'vessel file in config/vessels/', read_only=True)
+
+
+def parameters(over: dict, estimator: str = 'kalman') -> tuple[list, str]:
+    """An observer's parameters for ``--help``, in the node's declaration order."""
+    return [VESSEL] + list(observer_params(estimator)) + list(c.DATUM_SPECS), ''
 
 
 @c.loop_views('events', 'tau', 'taus', 'tau_used', 'pending', 'gnss_buffer', 'last_gnss_stamp')
@@ -80,8 +89,7 @@ class KalmanObserver(c.GncNode):
 
     def __init__(self, node_name: str = 'kalman_observer', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.vessel_name = self.declare('vessel', 'supply_vessel',
-                                        'vessel file in config/vessels/', read_only=True)
+        self.vessel_name = self.declare_spec(VESSEL)
         specs = observer_params(self.ESTIMATOR)
         self.keys = tuple(s.name for s in specs)
         for s in specs:
@@ -191,7 +199,7 @@ class KalmanObserver(c.GncNode):
 
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc kalman_observer``."""
-    return c.run(lambda: KalmanObserver(), args)
+    return c.run(lambda: KalmanObserver(), args, parameters, __doc__, 'kalman_observer')
 
 
 if __name__ == '__main__':

@@ -72,6 +72,7 @@ from marine_gnc.loops.base import Refused
 from marine_gnc.loops.guidance import (VESSEL, GuidanceLoop, GuidanceOutput, flat_route,
                                        guidance_specs, waypoints_param)
 from marine_gnc.nodes import common as c
+from marine_gnc.params import ParamSpec
 
 ALONG_TRACK_ERROR = 'guidance/along_track_error'
 ACTIVE_LEG = 'guidance/active_leg'
@@ -224,9 +225,21 @@ class LosGuidanceNode(c.GncNode):
         return st.level, st.message, st.values
 
 
+#: ``waypoints`` as ``--help`` shows it (declared with dynamic typing, see
+#: :meth:`LosGuidanceNode.declare_route_param`)
+WAYPOINTS_SPEC = ParamSpec('waypoints', [], 'route [N1, E1, N2, E2, ...] (m, map_ned); '
+                           'guidance/waypoints replaces it', 'm')
+
+
+def parameters(over: dict) -> tuple[list, str]:
+    """The guidance's parameters for ``--help`` (defaults for the ``vessel`` given)."""
+    vessel = str(over.get(VESSEL.name, VESSEL.default))
+    return [VESSEL, WAYPOINTS_SPEC] + list(guidance_specs(vessel)), f'vessel {vessel}'
+
+
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc los_guidance``."""
-    return c.run(lambda: LosGuidanceNode(), args)
+    return c.run(lambda: LosGuidanceNode(), args, parameters, __doc__, 'los_guidance')
 
 
 if __name__ == '__main__':

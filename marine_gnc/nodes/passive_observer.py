@@ -33,7 +33,7 @@ omega_0), ``bias_time_constant`` (0 = integral bias), ``position_gate``, ``headi
 from __future__ import annotations
 
 from marine_gnc.nodes import common as c
-from marine_gnc.nodes.kalman_observer import KalmanObserver
+from marine_gnc.nodes.kalman_observer import KalmanObserver, parameters as _parameters
 
 
 class PassiveObserverNode(KalmanObserver):
@@ -51,7 +51,9 @@ class PassiveObserverNode(KalmanObserver):
 
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc passive_observer``."""
-    return c.run(lambda: PassiveObserverNode(), args)
+    return c.run(lambda: PassiveObserverNode(), args,
+                 lambda over: _parameters(over, PassiveObserverNode.ESTIMATOR), __doc__,
+                 'passive_observer')
 
 
 if __name__ == '__main__':

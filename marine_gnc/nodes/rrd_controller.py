@@ -58,6 +58,21 @@ from marine_gnc.loops.base import Refused
 from marine_gnc.loops.rrd import node_specs, RRDCommand, RRDLoop
 from marine_gnc.models.craft import load_craft
 from marine_gnc.nodes import common as c
+from marine_gnc.params import ParamSpec
+
+#: the shell's own parameters (before the loop's)
+SHELL_SPECS = (
+    ParamSpec('vessel', 'container_ship', 'vessel file in config/vessels/', read_only=True),
+    ParamSpec('rudder_actuator', 'rudder', 'JointState name of the rudder', read_only=True),
+    ParamSpec('fin_actuator', 'fins', 'JointState name of the fin pair (modes fin, '
+              'fin_rudder)', read_only=True),
+)
+
+
+def parameters(over: dict) -> tuple[list, str]:
+    """The RRD controller's parameters for ``--help`` (for the ``vessel`` given)."""
+    vessel = str(over.get('vessel', SHELL_SPECS[0].default))
+    return list(SHELL_SPECS) + list(node_specs(load_craft(vessel))), f'vessel {vessel}'
 
 
 def imu_roll_heading(msg: Imu) -> tuple[float, float, float, float]:
@@ -84,13 +99,9 @@ class RRDControllerNode(c.GncNode):
 
     def __init__(self, **kwargs):
         super().__init__('rrd_controller', **kwargs)
-        d = self.declare
-        self.vessel_name = d('vessel', 'container_ship', 'vessel file in config/vessels/',
-                             read_only=True)
+        self.vessel_name = self.declare_spec(SHELL_SPECS[0])
         self.ship = load_craft(self.vessel_name)
-        d('rudder_actuator', 'rudder', 'JointState name of the rudder', read_only=True)
-        d('fin_actuator', 'fins', 'JointState name of the fin pair (modes fin, fin_rudder)',
-          read_only=True)
+        self.declare_specs(SHELL_SPECS[1:])
         values = self.declare_specs(node_specs(self.ship))
         try:
             self.loop = RRDLoop(self.ship, values)
@@ -211,7 +222,7 @@ def main(args=None) -> int:
     argv = list(sys.argv if args is None else args)
     if len(argv) > 1 and argv[1] in ('enable', 'disable'):
         return call_enable(argv[1] == 'enable', args=[argv[0]] + argv[2:])
-    return c.run(lambda: RRDControllerNode(), args)
+    return c.run(lambda: RRDControllerNode(), args, parameters, __doc__, 'rrd_controller')
 
 
 if __name__ == '__main__':

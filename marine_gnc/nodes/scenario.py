@@ -3,17 +3,26 @@
     scenario dp_demo --output runs/dp_demo [--set dp_controller.law=lqr] [--duration 600]
     scenario --composed dp_demo      # the nodes composed in this process, on one executor
     scenario --in-process dp_demo    # the loop objects in this process, no ROS, no bag
+    scenario dp_demo --namespace vessel2   # every node in /vessel2, clock /vessel2/clock
 
 Starts the nodes named in ``config/scenarios/<name>.yaml`` (``python -m marine_gnc.nodes.X``
-with a generated ``--params-file``; with ``--composed`` or ``composed: true`` in the scenario,
-composed as ``stack`` composes them: all in this process on the recorder's executor, parameters
-from one params file with a section per node, messages between them and to the recorder handed
-over without DDS, node logs on this process's output), plays the timeline in simulated time,
-records the run to an MCAP bag with :mod:`marine_gnc.bags` (from the serialized CDR, no round
-trip), and writes ``summary.json`` and ``dp.png``, both computed from that bag by
-:mod:`marine_gnc.runs.analysis` (the code of the ``analyze`` command, so the two agree
-exactly). Exit code 0 when every pass criterion holds, 1 when one fails, 2 for a configuration
-error, 3 when the run itself broke (a node died, no clock).
+with the use case's parameter file ``config/params/<params>.yaml`` when the scenario names
+one, the file its launch file uses, then a generated ``--params-file`` with the run's own
+parameters keyed by the node's full name, which win over the use case's; with
+``--composed`` or ``composed: true`` in the scenario, composed as ``stack`` composes them:
+all in this process on the recorder's executor, parameters from the same files, messages
+between them and to the recorder handed over without DDS, node logs on this process's
+output), plays the timeline in simulated time, records the run to an MCAP bag with
+:mod:`marine_gnc.bags` (from the serialized CDR, no round trip), and writes ``summary.json``
+and ``dp.png``, both computed from that bag by :mod:`marine_gnc.runs.analysis` (the code of
+the ``analyze`` command, so the two agree exactly; a craft run adds its route and depth
+figures, :func:`marine_gnc.runs.scenario.craft_figures`). Exit code 0 when every pass
+criterion holds, 1 when one fails, 2 for a configuration error, 3 when the run itself broke
+(a node died, no clock).
+
+``--namespace NS`` runs the vessel in ``/NS``: every node (the runner's own too) with
+``-r __ns:=/NS -r /clock:=/NS/clock``, so two runs on one ROS domain are two vessels, each
+in its own simulated time (:mod:`marine_gnc.runs.use_cases`).
 """
 
 from __future__ import annotations
@@ -43,17 +52,23 @@ from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import SetParameters
+from nav_msgs.msg import Path as PathMsg
 from sensor_msgs.msg import Imu, JointState, NavSatFix
+from std_msgs.msg import Float64, Int32
 import yaml
 
 from marine_gnc.runs import analysis
 from marine_gnc.bags import BagWriter, header_stamp_ns, qos_profile_dict
 from marine_gnc.config import ConfigError
+from marine_gnc.loops.plant import datum_radians, is_craft_vessel
+from marine_gnc.models.craft import load_craft
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.stack import IntraProcess
+from marine_gnc.runs import use_cases
 from marine_gnc.runs.batch import add_run_arguments, prepare, report, run_in_process
-from marine_gnc.runs.scenario import Scenario, plot
+from marine_gnc.runs.scenario import (AUTOPILOT_SETPOINTS, craft_figures, judge_figures,
+                                      Scenario, plot)
 
 #: Setpoints of the timeline are sent this long (simulated s) before their time.
 SETPOINT_LEAD = 2.0
@@ -65,6 +80,26 @@ RECORDED = {
     c.STATE_BIAS: WrenchStamped, c.STATE_WAVE: PoseStamped, c.GT_WAVE: PoseStamped,
     c.ACHIEVED_TAU: WrenchStamped,
 }
+#: guidance/active_leg (the los_guidance node's name for it)
+ACTIVE_LEG = 'guidance/active_leg'
+#: Topics recorded besides, when the scenario runs a rudder craft's nodes; headerless ones
+#: are stamped with the simulated time of the latest ground truth.
+CRAFT_RECORDED = {
+    c.AUTOPILOT_HEADING: Float64, c.AUTOPILOT_SPEED: Float64, c.AUTOPILOT_DEPTH: Float64,
+    c.CROSS_TRACK_ERROR: Float64, ACTIVE_LEG: Int32, c.WAYPOINTS: PathMsg,
+}
+HEADERLESS = (c.AUTOPILOT_HEADING, c.AUTOPILOT_SPEED, c.AUTOPILOT_DEPTH, c.CROSS_TRACK_ERROR,
+              ACTIVE_LEG)
+CRAFT_NODES = ('autopilot', 'los_guidance', 'rrd_controller')
+
+
+def recorded_topics(sc: Scenario) -> dict:
+    """The topics a run of ``sc`` records (the craft's only with a craft's nodes, so a DP
+    run's bag is as before)."""
+    out = dict(RECORDED)
+    if any(n in sc.nodes for n in CRAFT_NODES):
+        out.update(CRAFT_RECORDED)
+    return out
 
 
 def _type_name(cls) -> str:
@@ -76,12 +111,12 @@ def _type_name(cls) -> str:
 SENSOR_TOPICS = (c.GNSS, c.IMU)
 
 
-def open_bag(path: Path) -> BagWriter:
+def open_bag(path: Path, topics: dict | None = None) -> BagWriter:
     """The run's bag (an old one at ``path`` is replaced), every recorded topic added."""
     if path.exists():
         shutil.rmtree(path)
     bag = BagWriter(path, storage='mcap').open()
-    for topic, cls in RECORDED.items():
+    for topic, cls in (topics or RECORDED).items():
         rel = 'best_effort' if topic in SENSOR_TOPICS else 'reliable'
         bag.add_topic(topic, _type_name(cls), [qos_profile_dict(rel)])
     return bag
@@ -90,13 +125,14 @@ def open_bag(path: Path) -> BagWriter:
 class Collector(Node):
     """Sim-time node that records the run and plays the timeline."""
 
-    def __init__(self, sc: Scenario, bag: BagWriter, **kwargs):
+    def __init__(self, sc: Scenario, bag: BagWriter, topics: dict | None = None, **kwargs):
         super().__init__('scenario', parameter_overrides=[
             Parameter('use_sim_time', Parameter.Type.BOOL, True)], **kwargs)
         self.sc = sc
         self.bag = bag
+        topics = topics or RECORDED
         self._last_gt: bytes | None = None
-        self.counts = {t: 0 for t in RECORDED}
+        self.counts = {t: 0 for t in topics}
         self.sim_t = 0.0
         self.events = sorted(sc.timeline, key=lambda e: e.t)
         self.fired: set = set()
@@ -105,20 +141,62 @@ class Collector(Node):
         self.on_period = None
         self.lockstep_misses: int | None = None
         self.pub_sp = self.create_publisher(PoseStamped, c.DP_SETPOINT, c.RELIABLE_QOS)
+        # the autopilot setpoints with rclpy's default QoS (reliable, volatile), as ``ros2
+        # topic pub`` sends them; the route latched (los_guidance takes either, and a
+        # volatile publisher would be refused by its transient-local subscription with a
+        # WARN); created only when the run sends them
+        used = {k for ev in sc.timeline for k in ev.autopilot}
+        self.pub_ap = {k: self.create_publisher(Float64, AUTOPILOT_SETPOINTS[k], 10)
+                       for k in sorted(used)}
+        self.pub_route = self.create_publisher(PathMsg, c.WAYPOINTS, c.LATCHED_QOS) if (
+            sc.route is not None or any(ev.route is not None for ev in sc.timeline)) else None
+        #: the namespace of this vessel ('' or '/NS'), for its nodes' diagnostics
+        self.ns = self.get_namespace().rstrip('/')
         self.param_clients = {}
         # Deep queues: the recorder must not lose what a faster-than-real-time loop sends.
         reliable = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
         sensor = QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT)
-        for topic, cls in RECORDED.items():
+        for topic, cls in topics.items():
             qos = sensor if topic in SENSOR_TOPICS else reliable
             self.create_subscription(cls, topic, self._make_cb(topic, cls), qos, raw=True)
         self.create_subscription(DiagnosticArray, c.DIAGNOSTICS, self.on_diag, 50)
-        self.sim_params = self.create_client(SetParameters, '/simulator/set_parameters')
+        # relative: the simulator of this vessel's namespace
+        self.sim_params = self.create_client(SetParameters, 'simulator/set_parameters')
 
     def recording(self) -> bool:
-        """True when the simulator's sensor and ground-truth topics reach this node."""
-        return all(self.count_publishers(t) > 0 for t in (c.GT_ODOM, c.IMU, c.GNSS)) and \
-            self.sim_params.service_is_ready()
+        """True when the simulator's sensor and ground-truth topics reach this node and the
+        setpoints and route it sends reach their subscribers."""
+        pubs = list(self.pub_ap.values()) + ([self.pub_route] if self.pub_route else [])
+        # the loop's own outputs too: a command sent before the recorder matched its
+        # publisher would be missing from the bag (the first second of a run, under load)
+        outs = [t for node, t in (('dp_controller', c.CONTROL_TAU),
+                                  ('allocation', c.ACTUATOR_COMMAND),
+                                  ('kalman_observer', c.STATE_ODOM),
+                                  ('passive_observer', c.STATE_ODOM)) if node in self.sc.nodes]
+        return all(self.count_publishers(t) > 0
+                   for t in (c.GT_ODOM, c.IMU, c.GNSS, *outs)) and \
+            self.sim_params.service_is_ready() and \
+            all(p.get_subscription_count() > 0 for p in pubs)
+
+    def publish_route(self, route: list) -> None:
+        """A route on guidance/waypoints (poses in map_ned)."""
+        msg = PathMsg()
+        msg.header.frame_id = c.MAP_NED
+        for north, east in route:
+            ps = PoseStamped()
+            ps.header.frame_id = c.MAP_NED
+            ps.pose.position.x, ps.pose.position.y = float(north), float(east)
+            ps.pose.orientation.w = 1.0
+            msg.poses.append(ps)
+        self.pub_route.publish(msg)
+        self.get_logger().info(f'route of {len(route)} waypoints')
+
+    def send_initial(self) -> None:
+        """What the run sends before time starts: the top-level route, and the timeline's
+        autopilot setpoints and routes at t = 0."""
+        if self.sc.route is not None:
+            self.publish_route(self.sc.route)
+        self.play(0.0, initial=True)
 
     def start_time(self, ex, attempts: int = 5) -> bool:
         """Un-pause the simulator; True once it answered or its time is seen to run.
@@ -144,9 +222,12 @@ class Collector(Node):
     def _make_cb(self, topic, cls):
         limit_ns = int(round(self.sc.duration * 1e9)) + 1000
 
+        headerless = topic in HEADERLESS
+
         def cb(data: bytes):
-            # keyed by the header stamp read from the CDR bytes: no deserialization
-            t_ns = header_stamp_ns(data)
+            # keyed by the header stamp read from the CDR bytes: no deserialization (a
+            # message without a header: the simulated time of the latest ground truth)
+            t_ns = int(round(self.sim_t * 1e9)) if headerless else header_stamp_ns(data)
             if t_ns > limit_ns:
                 return          # past the end: the run is over
             self.counts[topic] += 1
@@ -171,10 +252,12 @@ class Collector(Node):
 
     def on_diag(self, msg):
         for st in msg.status:
+            if st.name.rpartition('/')[0] != self.ns:
+                continue        # another vessel's node (/diagnostics is global)
             self.diag[st.name] = (c.diag_level(st), st.message,
                                   {kv.key: kv.value for kv in st.values})
 
-    def play(self, t: float) -> None:
+    def play(self, t: float, initial: bool = False) -> None:
         """Fire the timeline events that are due at simulated time t.
 
         A setpoint goes out SETPOINT_LEAD seconds early, stamped with its event time: the
@@ -182,6 +265,16 @@ class Collector(Node):
         same control step in every run. Parameter changes are sent at their time.
         """
         for i, ev in enumerate(self.events):
+            if (ev.autopilot or ev.route is not None) and t >= ev.t and \
+                    (i, 'ap') not in self.fired:
+                self.fired.add((i, 'ap'))
+                if ev.route is not None:
+                    self.publish_route(ev.route)
+                for k, v in ev.autopilot.items():
+                    self.pub_ap[k].publish(Float64(data=float(v)))
+                    self.get_logger().info(f't={ev.t:.1f} s: {k} setpoint {v:g}')
+            if initial:
+                continue
             if (ev.setpoint is not None and t >= ev.t - SETPOINT_LEAD
                     and (i, 'sp') not in self.fired):
                 self.fired.add((i, 'sp'))
@@ -198,7 +291,7 @@ class Collector(Node):
         """Set parameters of a running node through its parameter service (async)."""
         cli = self.param_clients.get(node)
         if cli is None:
-            cli = self.create_client(SetParameters, f'/{node}/set_parameters')
+            cli = self.create_client(SetParameters, f'{node}/set_parameters')
             self.param_clients[node] = cli
         req = SetParameters.Request()
         req.parameters = [ParameterMsg(name=k, value=Parameter(k, value=v)
@@ -207,18 +300,22 @@ class Collector(Node):
         self.get_logger().info(f'set {node}: {params}')
 
 
-def _write_params(out: Path, node: str, params: dict) -> Path:
+def _write_params(out: Path, node: str, params: dict, ns: str = '') -> Path:
+    """The run's own parameters of ``node``, keyed by its full name (as ``ros2 launch``
+    writes a node's dictionary): they win over the use case's wildcard sections."""
     path = out / f'params_{node}.yaml'
     with open(path, 'w', encoding='utf-8') as f:
-        yaml.safe_dump({'/**': {'ros__parameters': params}}, f)
+        yaml.safe_dump({f'{ns}/{node}': {'ros__parameters': params}}, f)
     return path
 
 
-def _write_stack_params(out: Path, params: dict) -> Path:
-    """One params file with a section per node name (as ``ros2 launch`` writes them)."""
+def _write_stack_params(out: Path, params: dict, ns: str = '') -> Path:
+    """One params file with a section per node, by full name (as ``ros2 launch`` writes
+    them)."""
     path = out / 'params_stack.yaml'
     with open(path, 'w', encoding='utf-8') as f:
-        yaml.safe_dump({node: {'ros__parameters': p} for node, p in params.items()}, f)
+        yaml.safe_dump({f'{ns}/{node}': {'ros__parameters': p} for node, p in params.items()},
+                       f)
     return path
 
 
@@ -249,17 +346,21 @@ def _stop(procs: dict) -> dict:
 def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
                  record_bag: bool = True, make_plot: bool = True,
                  wall_timeout: float | None = None,
-                 composed: bool | None = None) -> tuple[int, dict]:
+                 composed: bool | None = None, namespace: str = '') -> tuple[int, dict]:
     """Run a scenario end to end; return (exit code, summary).
 
     ``composed``: the nodes composed in this process, on the recorder's executor (default:
-    the scenario's ``composed``, else one process per node).
+    the scenario's ``composed``, else one process per node). ``namespace``: the vessel's
+    namespace ('' for none); its nodes and the runner use ``/<namespace>/clock``.
     """
     composed = sc.composed if composed is None else bool(composed)
+    ns = use_cases.namespace_prefix(namespace)
     out.mkdir(parents=True, exist_ok=True)
-    load_vessel(sc.vessel)      # a bad vessel file fails here, before any process starts
+    # a bad vessel file fails here, before any process starts
+    (load_craft if is_craft_vessel(sc.vessel) else load_vessel)(sc.vessel)
     params = {}
-    for node, p in sc.nodes.items():
+    # the run's own parameters per node; the use case's file gives the rest
+    for node, p in (sc.own or sc.nodes).items():
         q = dict(p)
         q.setdefault('vessel', sc.vessel)
         if node == 'simulator':
@@ -271,9 +372,10 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
             q['use_sim_time'] = True
         q.update(overrides.get(node, {}))
         params[node] = q
-    sim_p = params['simulator']
-    datum = (float(sim_p.get('datum_lat', c.DEFAULT_DATUM_LAT)),
-             float(sim_p.get('datum_lon', c.DEFAULT_DATUM_LON)))
+    # what each node gets in all (the file's, then the run's own)
+    effective = {n: {**sc.nodes.get(n, {}), **q} for n, q in params.items()}
+    sim_p = effective['simulator']
+    datum = datum_radians(sim_p)        # datum_lat_deg/lon_deg, or the deprecated radians
     wave_tp = float(sim_p.get('wave_tp', 9.0))
     win = sim_p.get('gnss_dropout_windows', [])
     dropout = (float(win[0]), float(win[1])) if len(win) >= 2 and win[1] > win[0] else None
@@ -288,15 +390,21 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
     # scratch bag that is removed afterwards).
     scratch = None if record_bag else tempfile.TemporaryDirectory(prefix='scenario_bag_')
     bag_path = out / 'bag' if record_bag else Path(scratch.name) / 'bag'
-    bag = open_bag(bag_path)
+    topics = recorded_topics(sc)
+    bag = open_bag(bag_path, topics)
     info = analysis.RunInfo.from_scenario(sc, wave_tp, dropout, datum, sc.vessel)
     bag.set_custom_data(analysis.RUN_INFO_KEY, info.to_json())
     ctx = Context()
-    # composed: the nodes' parameters by node name, from one params file, as ``stack``
-    args = (['scenario', '--ros-args', '--params-file', str(_write_stack_params(out, params))]
-            if composed else None)
+    use_case_file = ['--params-file', str(sc.params_file)] if sc.params_file else []
+    # composed: the nodes' parameters by node name, from the use case's file and one params
+    # file with the run's own, as ``stack``; each node's remaps as node-specific rules
+    args = ['scenario', '--ros-args'] + use_cases.ros_arguments(ns)
+    if composed:
+        args += use_case_file + ['--params-file', str(_write_stack_params(out, params, ns))]
+        for n in params:
+            args += use_cases.ros_arguments('', sc.remap.get(n), node=n)
     rclpy.init(context=ctx, args=args, domain_id=int(env.get('ROS_DOMAIN_ID', '0')))
-    node = Collector(sc, bag, context=ctx)
+    node = Collector(sc, bag, topics, context=ctx)
     # the C++ events executor: the Python one rebuilt its wait set for every message and
     # could not keep up with a loop at RTF 40 (11 topics, 100 messages per simulated s)
     ex = c.make_executor(context=ctx)
@@ -317,15 +425,19 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
         for name in ([] if composed else others + ['simulator']):
             if name == 'simulator':
                 _wait_for_nodes(ex, node, others, procs)
-            pf = _write_params(out, name, params[name])
+            pf = _write_params(out, name, params[name], ns)
             logs[name] = open(out / f'{name}.log', 'w', encoding='utf-8')
             procs[name] = subprocess.Popen(
-                [sys.executable, '-m', f'marine_gnc.nodes.{name}', '--ros-args',
-                 '--params-file', str(pf)],
+                [sys.executable, '-m', f'marine_gnc.nodes.{name}', '--ros-args']
+                + use_case_file + ['--params-file', str(pf)]
+                + use_cases.ros_arguments(ns, sc.remap.get(name)),
                 env=env, stdout=logs[name], stderr=subprocess.STDOUT, start_new_session=True)
         t_end = time.monotonic() + 30.0
         while not composed and not node.recording() and time.monotonic() < t_end:
             ex.spin_once(timeout_sec=0.05)
+        if not composed:
+            node.send_initial()     # a route, setpoints at t = 0: delivered before time runs
+            _spin(ex, 0.5 if node.pub_route or node.pub_ap else 0.0)
         if not composed and not node.start_time(ex):
             broke = f'the simulator did not start (see {out}/simulator.log)'
         if not composed:
@@ -370,9 +482,15 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
 
     run = analysis.read_run(bag_path)
     summary = analysis.summarize(run)
-    sim_diag = next((v for k, v in diag.items() if k.endswith('simulator')), None)
+    if any(n in sc.nodes for n in CRAFT_NODES):
+        summary.update(craft_figures(bag_path, sc))
+    judge_figures(summary, sc.figure_criteria)
+    sim_diag = next((v for k, v in diag.items() if k.endswith('/simulator')), None)
+    law_node = next((n for n in ('dp_controller', 'autopilot', 'rrd_controller')
+                     if n in effective), None)
     summary.update({
-        'law': params.get('dp_controller', {}).get('law'),
+        'law': effective[law_node].get('law') if law_node else None,
+        'use_case': sc.use_case or None, 'namespace': ns or None,
         'seed': sc.seed, 'lockstep': bool(sim_p.get('lockstep')), 'composed': composed,
         'wall_time_s': round(wall, 2),
         # simulated seconds per wall second while time ran (start-up excluded)
@@ -436,6 +554,7 @@ def _run_composed(node: Collector, ex: IntraProcess, others: list, built: list, 
             state['next_report'] += sc.duration / 10.0
     node.on_period = on_period
     c.STOP.clear()
+    node.send_initial()         # queued for the nodes of this process: a route, setpoints
     sim.set_parameters([Parameter('paused', value=False)])
     t_run0 = time.monotonic()
     sim.loop_forever(ex)
@@ -446,11 +565,14 @@ def _run_composed(node: Collector, ex: IntraProcess, others: list, built: list, 
 
 
 def _wait_for_nodes(ex, node: Node, names: list, procs: dict, timeout: float = 30.0) -> None:
-    """Spin until every node in ``names`` is on the graph (so the loop closes at t = 0)."""
+    """Spin until every node in ``names`` is on the graph in the runner's namespace (so the
+    loop closes at t = 0)."""
     t_end = time.monotonic() + timeout
+    ns = node.get_namespace().rstrip('/')
     while time.monotonic() < t_end:
         ex.spin_once(timeout_sec=0.1)
-        if set(names) <= set(node.get_node_names()):
+        here = {n for n, n_ns in node.get_node_names_and_namespaces() if n_ns.rstrip('/') == ns}
+        if set(names) <= here:
             return
         if any(p.poll() is not None for p in procs.values()):
             return
@@ -476,19 +598,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--in-process', action='store_true',
                     help='run the loop objects in this process, no ROS (same summary, '
                          'no bag; marine_gnc.runs.batch)')
+    ap.add_argument('--namespace', default='',
+                    help='run the vessel in this ROS namespace: every node with __ns:=/NS '
+                         'and /clock:=/NS/clock (several vessels on one graph)')
     argv = sys.argv if argv is None else argv
     args = ap.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     try:
         sc, overrides, out = prepare(args)
+        use_cases.namespace_prefix(args.namespace)
         if args.in_process:
             code, _ = run_in_process(sc, out, overrides, quiet=args.quiet,
                                      make_plot=not args.no_plot)
             return code
-    except ConfigError as exc:
+    except (ConfigError, ValueError) as exc:
         print(f'configuration error: {exc}', file=sys.stderr)
         return 2
     code, _ = run_scenario(sc, out, overrides, quiet=args.quiet, record_bag=not args.no_bag,
-                           make_plot=not args.no_plot, composed=args.composed)
+                           make_plot=not args.no_plot, composed=args.composed,
+                           namespace=args.namespace)
     return code
 
 

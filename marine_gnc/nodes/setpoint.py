@@ -28,10 +28,11 @@ from std_msgs.msg import Float64
 
 from marine_gnc.kinematics import ssa
 from marine_gnc.nodes import common as c
+from marine_gnc.nodes import cli
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog='setpoint', description=__doc__.split('\n\n')[0])
+    ap = cli.ArgumentParser(prog='setpoint', description=__doc__.split('\n\n')[0])
     ap.add_argument('--wait', type=float, default=5.0, help='seconds to wait for a subscriber')
     sub = ap.add_subparsers(dest='kind', required=True)
     dp = sub.add_parser('dp', help='DP position and heading (dp/setpoint)')

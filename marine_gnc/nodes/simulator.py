@@ -8,8 +8,25 @@ position = azimuth angle rad) or ``sim/tau_ideal`` (WrenchStamped, bypasses the 
 
 The simulator runs on the wall clock and *is* the clock of the others (``publish_clock``).
 In ``lockstep`` mode it waits, each control period, for the actuator command stamped with
-that period's measurement time before stepping on (timeout ``lockstep_timeout`` wall seconds,
-counted as a miss), so a seeded closed loop is repeatable on a loaded machine.
+that period's measurement time before stepping on, for as long as the nodes of the loop are
+alive, so a seeded closed loop is bitwise repeatable however loaded the machine is. Whether
+the command can still come is decided from the nodes' own progress, not from a wall-clock
+timeout (:mod:`marine_gnc.loops.lockstep`): when every node of the loop has taken every
+message and sent nothing more (the first period of a DP run: the observer has no fix yet),
+the period goes on without a command, the same decision in every run. A node of the loop
+that is gone (liveliness, within ~0.5 s, also after SIGKILL) is named (log ERROR and
+``/diagnostics`` ERROR) and simulated time holds (``/clock`` stops) until it is back; the
+period it missed then goes on without its command. ``lockstep_timeout`` applies only when
+given explicitly (``-p lockstep_timeout:=2.0`` or set live): a wait longer than that many
+wall seconds steps on without the command and counts a miss (``lockstep_misses``), the old
+behaviour, which makes a run depend on the machine's load. A command publisher that is not a
+marine_gnc node (a driver, a test probe) does not report its progress: the simulator then
+waits for it as long as it is on the graph (or up to the explicit ``lockstep_timeout``).
+
+Pacing (``real_time_factor``): each plant step waits until its wall-clock time at the current
+factor, at most one step of wall time; a new factor applies at once (the wait in progress
+ends and the pacing restarts from the current time), and every wait ends within 0.1 s of a
+stop request (SIGINT/SIGTERM).
 
 One thread: the stepping loop (:meth:`Simulator.loop_forever`) drives the executor itself,
 running its callbacks whenever it waits (for the period's command, for the pacing, while
@@ -39,14 +56,17 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
+from std_msgs.msg import UInt64
 from std_srvs.srv import Trigger
 
 from marine_gnc.config import ConfigError
 from marine_gnc.frames import ned_to_fix
 from marine_gnc.loops.base import Refused
+from marine_gnc.loops.lockstep import decode, GONE, LockstepMonitor, QUIET, Verdict, WAIT
 from marine_gnc.loops.plant import (
     DATUM_BEFORE, is_craft_vessel, make_plant_loop, PeriodOutput,
     plant_specs, VESSEL_SPEC)
@@ -67,6 +87,15 @@ class Simulator(c.GncNode):
     """The plant node; see the module docstring for topics and behaviour. The decisions are
     the :class:`~marine_gnc.loops.plant.PlantLoop`'s; this is its ROS shell (parameters,
     messages, wall-clock pacing and the lockstep wait, in one thread with the executor)."""
+
+    #: the simulator asks the lockstep questions; it does not answer them
+    LOCKSTEP_REPORTS = False
+    #: wall seconds the lockstep wait gives the command before it asks the loop's progress
+    WAVE_DELAY = 0.02
+    #: wall seconds of waiting after which the wait is reported (WARN, what it waits for)
+    STALL_REPORT = 5.0
+    #: wall seconds a node has to answer a wave before, with a writer lost, it is gone
+    GONE_GRACE = 0.3
 
     def __init__(self, **kwargs):
         super().__init__('simulator', **kwargs)
@@ -107,6 +136,22 @@ class Simulator(c.GncNode):
                                      c.RELIABLE_QOS)
             self.create_service(Trigger, '~/reset', self.on_reset)
             self.create_timer(1.0, self.publish_health)
+        self._command_subs = [sub for sub in self.subscriptions
+                              if sub.topic_name in (self.resolve_topic_name(c.ACTUATOR_COMMAND),
+                                                    self.resolve_topic_name(c.TAU_IDEAL))]
+        # lockstep: the loop's progress (waves) and liveliness
+        self.monitor = LockstepMonitor(s.topic_name for s in self._command_subs)
+        self.pub_query = self.create_publisher(UInt64, c.LOCKSTEP_QUERY, c.LOCKSTEP_QUERY_QOS)
+        self.create_subscription(
+            DiagnosticStatus, c.LOCKSTEP_REPORT, self.on_report, c.LOCKSTEP_REPORT_QOS,
+            event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
+        self._wave_due = False
+        self._seen: dict[str, float] = {}     # graph node -> when the census first saw it
+        self.quiet_periods = 0          # periods that went on without a command: the loop
+        self._lockstep_state: tuple | None = None     # (level, message) while waiting long
+        # lockstep_timeout counts only when given (params file, -p, or set live)
+        self._timeout_opt_in = 'lockstep_timeout' in self._parameter_overrides
+        self._wall0 = self._sim0 = 0.0
         self._run: dict = {}
         self._cache_run()
         self.ready()
@@ -127,6 +172,8 @@ class Simulator(c.GncNode):
 
     def apply_parameters(self, changes):
         self.loop.apply(self._all(changes), changes)
+        if 'lockstep_timeout' in changes:
+            self._timeout_opt_in = True
         self._cache_run()
         if 'failed_actuators' in changes and not self.craft_mode:
             self.publish_health()
@@ -267,39 +314,204 @@ class Simulator(c.GncNode):
 
     def diagnostic_status(self):
         st = self.loop.status(self.now_sec())
-        return _LEVELS[st.level], st.message, st.values
+        level, message, values = _LEVELS[st.level], st.message, dict(st.values)
+        values['lockstep_quiet_periods'] = self.quiet_periods
+        if self._lockstep_state is not None and self._lockstep_state[0] >= st.level:
+            level, message = _LEVELS[self._lockstep_state[0]], self._lockstep_state[1]
+        return level, message, values
+
+    # ------------------------------------------------------------------ lockstep progress
+    def on_report(self, msg: DiagnosticStatus) -> None:
+        """A node's answer to a lockstep wave."""
+        try:
+            rep = decode(msg.name, int(msg.hardware_id),
+                         ((kv.key, kv.value) for kv in msg.values))
+        except ValueError as exc:
+            return self.refuse(c.LOCKSTEP_REPORT, str(exc))
+        was_gone = rep.node in self.monitor.gone
+        if self.monitor.report(rep) and was_gone:
+            self.get_logger().info(f'lockstep: {rep.node} is back')
+
+    def on_liveliness(self, info) -> None:
+        """DDS: the number of live report writers changed (a node started, ended or its
+        process died); a wave then names who is gone."""
+        self.monitor.liveliness(info.alive_count, info.alive_count_change,
+                                info.not_alive_count_change)
+        self._wave_due = True
+
+    def _start_wave(self) -> None:
+        self.pub_query.publish(UInt64(data=self.monitor.start_wave()))
+
+    def _outside(self) -> list[str]:
+        """Publishers of the command topics that do not report (not marine_gnc nodes: no
+        report writer and no ``/diagnostics`` on the graph)."""
+        known = set(self.monitor.last) | {self.get_fully_qualified_name()}
+        known |= {self._fq(i) for i in self.get_publishers_info_by_topic(c.LOCKSTEP_REPORT)}
+        out = []
+        for fq in sorted({self._fq(i) for sub in self._command_subs
+                          for i in self.get_publishers_info_by_topic(sub.topic_name)} - known):
+            ns, _, name = fq.rpartition('/')
+            try:
+                topics = {t for t, _ in
+                          self.get_publisher_names_and_types_by_node(name, ns or '/')}
+            except Exception:       # noqa: BLE001 - the node left the graph meanwhile
+                continue
+            if c.DIAGNOSTICS not in topics:
+                out.append(fq)
+        return out
+
+    def _matched(self) -> tuple[dict, dict]:
+        """(command topic -> matched publishers, sent topic -> matched subscriptions)."""
+        subs = {sub.topic_name: sub.get_publisher_count() for sub in self._command_subs}
+        pubs = {pub.topic_name: pub.get_subscription_count() for pub in self._stamped_pubs}
+        return subs, pubs
+
+    def _unmatched(self) -> list:
+        return self.monitor.unmatched(self._sent, *self._matched())
+
+    def _gone(self, names: list[str]) -> None:
+        """Log the nodes a complete wave found gone (ERROR for a node of the loop)."""
+        members = self.monitor.members(self._sent)
+        for name in names:
+            if name in members:
+                text = (f'lockstep: {name} is gone (its liveliness lapsed); simulated time '
+                        f'holds at t = {self.loop.t:.2f} s until it is back')
+                self.get_logger().error(text)
+                self._lockstep_state = (2, text)
+                self.publish_diagnostics()
+            else:
+                self.get_logger().warning(f'lockstep: {name} is gone (not part of the loop)')
+
+    def _spin_step(self, executor, timeout: float) -> None:
+        """One executor event (a stack's queued deliveries: all of a chain at once)."""
+        queue = getattr(executor, 'queue', None)
+        if queue:
+            for _ in range(64):
+                if not queue:
+                    break
+                executor.spin_once(timeout_sec=0.0)
+            return
+        executor.spin_once(timeout_sec=timeout)
+
+    def _await_command(self, executor, t_out: float, run: dict) -> str:
+        """Lockstep: run the executor until the command of the period ending at ``t_out``
+        is in ('command'), or it cannot come ('quiet'), or an explicit ``lockstep_timeout``
+        ran out ('miss'), or a stop is requested ('stop')."""
+        loop, mon = self.loop, self.monitor
+        mon.start_period()
+        t0 = time.monotonic()
+        timeout = run['lockstep_timeout'] if self._timeout_opt_in else 0.0
+        settled = getattr(executor, 'settled', None)
+        next_wave, asked = t0 + self.WAVE_DELAY, None
+        reported = t0 + self.STALL_REPORT
+        verdict = Verdict(WAIT)
+        try:
+            while True:
+                if not loop.command_due(t_out):
+                    return 'command'
+                if not c.running(self.context):
+                    return 'stop'
+                now = time.monotonic()
+                if 0.0 < timeout <= now - t0:
+                    return 'miss'
+                if settled is not None and not executor.queue and settled():
+                    # a stack with nothing in flight and nobody outside: it cannot come
+                    return 'quiet' if loop.command_due(t_out) else 'command'
+                if asked is None and (now >= next_wave or self._wave_due):
+                    self._wave_due = False
+                    self._start_wave()
+                    asked = now
+                elif asked is not None and not mon.complete():
+                    if now - asked > self.GONE_GRACE:
+                        self._gone(mon.newly_gone())
+                    if now - asked > 2.0 and not mon.complete():
+                        asked = None        # an answer was lost: ask again
+                        next_wave = now
+                elif asked is not None:
+                    verdict = mon.verdict(self._sent, self._outside())
+                    if verdict.kind == QUIET:
+                        unmatched = self._unmatched()
+                        if not unmatched:
+                            self._quiet_note(t_out)
+                            return 'quiet'
+                        verdict = Verdict(WAIT, 'data paths not matched yet: ' + ', '.join(
+                            f'{n} {t}' for n, t in unmatched))
+                    asked = None
+                    next_wave = now + (0.002 if verdict.text.startswith('balanced once')
+                                       else 0.2 if verdict.kind == GONE else 0.02)
+                    if verdict.kind == WAIT and now >= reported:
+                        reported = now + self.STALL_REPORT
+                        text = (f'lockstep: waiting {now - t0:.0f} s for the command of '
+                                f't = {t_out:.2f} s: {verdict.text}')
+                        self.get_logger().warning(text)
+                        self._lockstep_state = (1, text)
+                self._spin_step(executor, 0.02)
+        finally:
+            self._lockstep_state = None
+
+    def _quiet_note(self, t_out: float) -> None:
+        """Log a period that goes on without its command because a node of the loop came
+        back during it (a restart: it missed the period's messages)."""
+        mon = self.monitor
+        back = sorted(n for n in mon.members(self._sent)
+                      if mon.joined.get(n, 0) > mon.period_wave)
+        if back:
+            self.get_logger().warning(
+                f'lockstep: the command of t = {t_out:.2f} s cannot come ({", ".join(back)} '
+                'restarted during the period); simulated time goes on without it')
+
+    def _census(self) -> bool:
+        """Lockstep start: True once the loop is known and its data paths are up.
+
+        Every node on the graph has answered the current wave, or has been on the graph for
+        ``min(1, match_wait)`` s without a report writer or ``/diagnostics`` (the scenario
+        runner, a tool, a test probe: not a marine_gnc node); and every data path of the
+        loop is matched at both ends. A node whose endpoints are
+        discovered only in part therefore holds the start instead of joining the loop after
+        its first period (it would miss the first fix, and the run would differ).
+        """
+        mon = self.monitor
+        writers = {self._fq(i) for i in self.get_publishers_info_by_topic(c.LOCKSTEP_REPORT)}
+        if not writers or not writers <= set(mon.answers):
+            return False
+        now = time.monotonic()
+        me = self.get_fully_qualified_name()
+        grace = min(1.0, self.match_wait)
+        for name, ns in self.get_node_names_and_namespaces():
+            fq = f'{ns.rstrip("/")}/{name}'
+            if fq == me or fq in mon.answers:
+                continue
+            topics = {t for t, _ in self.get_publisher_names_and_types_by_node(name, ns)}
+            if c.DIAGNOSTICS in topics or c.LOCKSTEP_REPORT in topics:
+                return False        # a marine_gnc node that has not answered yet
+            if now - self._seen.setdefault(fq, now) < grace:
+                return False
+        return not self._unmatched()
+
+    @staticmethod
+    def _fq(info) -> str:
+        """Fully qualified node name of a graph endpoint."""
+        return f'{info.node_namespace.rstrip("/")}/{info.node_name}'
 
     # ------------------------------------------------------------------ main loop
     def _spin_until(self, executor, deadline: float, done=None) -> bool:
         """Run the executor's callbacks until ``done()`` holds (True) or the monotonic
         ``deadline`` passes or a stop is requested (False; ``done`` None: run out the time).
 
-        Every wait of the stepping loop is this one: whatever the simulator waits for (the
-        period's command, the pacing deadline, an un-pause) comes through callbacks it runs
-        itself, so the loop also closes when the other nodes share this thread's executor.
+        Every wait of the stepping loop runs the executor: whatever the simulator waits for
+        (the period's command, the pacing deadline, an un-pause) comes through callbacks it
+        runs itself, so the loop also closes when the other nodes share this thread's
+        executor. A stop request is seen within 0.1 s.
         """
-        settled = getattr(executor, 'settled', None) if done is not None else None
-        queue = getattr(executor, 'queue', None)    # a stack's queued deliveries
-        burst = 0
         while True:
             if done is not None and done():
                 return True
-            if queue and burst < 64:
-                # a queued delivery runs at once: no time or stop check between the
-                # callbacks of one chain (a stop is seen when the queue empties)
-                burst += 1
-                executor.spin_once(timeout_sec=0.0)
-                continue
-            burst = 0
             if not c.running(self.context):
                 return False
             left = deadline - time.monotonic()
             if left <= 0.0:
                 return False
-            if settled is not None and not executor.queue and settled():
-                return bool(done())     # a stack with nothing in flight: it cannot come
-            # one callback per call; short enough that a stop request is seen within 0.1 s
-            executor.spin_once(timeout_sec=min(left, 0.1))
+            self._spin_step(executor, min(left, 0.1))
 
     def _drain(self, executor) -> None:
         """Run the callbacks that are ready now (commands, parameter changes) without
@@ -311,31 +523,77 @@ class Simulator(c.GncNode):
 
     def _wait_for_loop(self, executor, timeout: float = 20.0) -> None:
         """Lockstep: hold time at zero until the loop is on the graph (a sensor subscriber
-        and an actuator publisher), so discovery does not cost the first periods."""
+        and an actuator publisher) and, for marine_gnc nodes, every node has answered and
+        every data path of the loop is matched, so that no first message is lost and
+        discovery does not cost the first periods. Loops with other nodes (a driver, a test
+        probe) get ``match_wait`` seconds for their data paths."""
         t_end = time.monotonic() + timeout
+        asked = None
         while c.running(self.context) and time.monotonic() < t_end:
-            cmd = (self.count_publishers(c.ACTUATOR_COMMAND)
-                   + self.count_publishers(c.TAU_IDEAL))
+            cmd = sum(self.count_publishers(s.topic_name) for s in self._command_subs)
             if self.pub_imu.get_subscription_count() > 0 and cmd > 0:
-                # let the data paths of both directions match too
-                self._spin_until(executor, time.monotonic() + self.match_wait)
-                return
-            self._spin_until(executor, time.monotonic() + 0.05)
-        self.get_logger().warning('lockstep: no actuator publisher on the graph yet; '
-                                  'starting anyway')
+                outside = self._outside()
+                now = time.monotonic()
+                if outside and all(now - self._seen.setdefault(n, now) >= min(
+                        1.0, self.match_wait) for n in outside):
+                    # a command publisher that does not report (a driver, a test probe):
+                    # let the data paths of both directions match too
+                    self._spin_until(executor, time.monotonic() + self.match_wait)
+                    return
+                if self._census():
+                    return
+                now = time.monotonic()
+                answered = self.monitor.complete() and len(self.monitor.answers) >= \
+                    self.count_publishers(c.LOCKSTEP_REPORT)
+                # ask again once everybody answered (the graph or the paths were not
+                # ready), or when an answer is lost
+                if asked is None or (answered and now - asked > 0.05) or now - asked > 1.0:
+                    self._start_wave()
+                    asked = now
+            self._spin_until(executor, time.monotonic() + 0.02)
+        missing = self._unmatched() if self.monitor.last else []
+        self.get_logger().warning(
+            'lockstep: the loop is not complete on the graph yet' +
+            (f' ({", ".join(f"{n} {t}" for n, t in missing)} not matched)' if missing
+             else ' (no actuator publisher)') + '; starting anyway')
 
     #: wall seconds the lockstep start waits after the loop is on the graph, for the data
-    #: paths to match (the composed scenario runner sets it shorter: every endpoint of its
-    #: loop is in its own process)
+    #: paths to match, when the loop has nodes that do not report (not marine_gnc nodes;
+    #: the composed scenario runner sets it shorter: every endpoint is in its process)
     match_wait = 1.5
+
+    def _pace(self, executor, lockstep: bool) -> None:
+        """Wait until the wall-clock time of the plant's time at ``real_time_factor``.
+
+        The factor is read anew for every step (``apply_parameters`` replaces the cached
+        values in one assignment) and a change restarts the pacing from now (the wait in
+        progress ends at once); a wait never exceeds one plant step of wall time at the
+        current factor, so a factor lowered from 4 to 1 can neither stall on the old
+        baseline nor freeze.
+        """
+        loop = self.loop
+        now = time.monotonic()
+        if self._pace_reset:
+            self._wall0, self._sim0 = now, loop.t
+            self._pace_reset = False
+        rtf = self._run['real_time_factor']
+        deadline = self._wall0 + (loop.t - self._sim0) / rtf
+        longest = now + self.dt / rtf
+        if deadline > longest:      # behind the baseline's future: start again from now
+            self._wall0, self._sim0 = now, loop.t - self.dt
+            deadline = longest
+        if deadline > now:
+            self._spin_until(executor, deadline, lambda: self._pace_reset)
+        elif not lockstep:
+            self._drain(executor)   # in lockstep the wait for the command runs them
 
     def loop_forever(self, executor) -> None:
         """Step, publish and pace until shutdown, running ``executor`` while waiting (the
         executor of this node, and in ``stack`` of every node of the process)."""
         loop = self.loop
-        wall0 = sim0 = 0.0
         rtf_wall, rtf_sim = time.monotonic(), loop.t
         waited = False
+        self._pace_reset = True
         while c.running(self.context):
             run = self._run     # the parameters, as apply_parameters keeps them
             if run['paused']:
@@ -348,8 +606,9 @@ class Simulator(c.GncNode):
             if lockstep and not waited:
                 self._wait_for_loop(executor)
                 waited = True
+                self._pace_reset = True
             if self._pace_reset:
-                wall0, sim0 = time.monotonic(), loop.t
+                self._wall0, self._sim0 = time.monotonic(), loop.t
                 self._pace_reset = False
             step = loop.step()
             if step.warning:
@@ -362,30 +621,50 @@ class Simulator(c.GncNode):
                     self.pub_clock.publish(Clock(clock=c.sec_to_stamp(out.t)))
                 self.publish_measurements(out)
                 if lockstep:
-                    t_out = out.t
-                    ok = self._spin_until(
-                        executor, time.monotonic() + run['lockstep_timeout'],
-                        lambda: not loop.command_due(t_out))
-                    if not ok and c.running(self.context):
+                    outcome = self._await_command(executor, out.t, run)
+                    if outcome == 'miss':
                         loop.missed()
+                    elif outcome == 'quiet':
+                        self.quiet_periods += 1
+                    if outcome != 'command':
                         self._pace_reset = True
             now = time.monotonic()
             if now - rtf_wall >= 1.0:
                 loop.achieved_rtf = (loop.t - rtf_sim) / (now - rtf_wall)
                 rtf_wall, rtf_sim = now, loop.t
-            deadline = wall0 + (loop.t - sim0) / self._run['real_time_factor']
-            if deadline > now:
-                self._spin_until(executor, deadline)
-            elif not lockstep:
-                self._drain(executor)   # in lockstep the wait for the command runs them
+            self._pace(executor, lockstep)
+
+
+def parameters(over: dict) -> tuple[list, str]:
+    """The simulator's parameters for ``--help`` (those of the ``vessel`` given, in the
+    order the node declares them) and a note naming the vessel."""
+    vessel = str(over.get('vessel', VESSEL_SPEC.default))
+    model = (load_craft if is_craft_vessel(vessel) else load_vessel)(vessel)
+    specs = [VESSEL_SPEC]
+    for s in plant_specs(vessel, model):
+        if s.name == DATUM_BEFORE:
+            specs += list(c.DATUM_SPECS)
+        specs.append(s)
+    return specs, f'vessel {vessel}; another vessel: --help --ros-args -p vessel:=NAME'
 
 
 def main(args=None) -> int:
-    """Entry point of ``ros2 run marine_gnc simulator``."""
-    c.init_process(args)
+    """Entry point of ``ros2 run marine_gnc simulator`` (``--help``: what it does and its
+    parameters). Run as a program it ends the process itself after the clean shutdown
+    (:func:`~marine_gnc.nodes.common.exit_now`: within 1 s of SIGINT)."""
+    argv = list(sys.argv if args is None else args)
+    if c.wants_help(argv):
+        try:
+            specs, note = parameters(c.ros_overrides(argv))
+        except ValueError as exc:
+            print(f'configuration error: {exc}', file=sys.stderr)
+            return 2
+        print(c.help_text('simulator', __doc__, specs, note))
+        return 0
     node = executor = None
     code = 0
     try:
+        c.init_process(args)
         node = c.build_node(Simulator)
         executor = c.make_executor()
         executor.add_node(node)
@@ -402,6 +681,8 @@ def main(args=None) -> int:
         if node is not None:
             node.destroy_node()
         c.shutdown_quietly()
+    if args is None:
+        c.exit_now(code)
     return code
 
 

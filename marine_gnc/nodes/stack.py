@@ -200,8 +200,10 @@ class IntraProcess:
         """True when nothing a node of this process waits for can still come: nothing is
         queued, the process is :meth:`closed`, and the executor had no event for
         :attr:`SETTLE` seconds that published anything. (The simulator then ends a
-        lockstep wait at once instead of waiting out ``lockstep_timeout``: the command of
-        the period cannot come, as at the first period, before the observer's first fix.)
+        lockstep wait at once: the command of the period cannot come, as at the first
+        period, before the observer's first fix; the period goes on without it. A process
+        that is not closed answers the simulator's lockstep waves instead,
+        :mod:`marine_gnc.loops.lockstep`.)
         """
         if self.queue or not self.closed():
             return False
@@ -228,11 +230,15 @@ class IntraProcess:
         dds_publish = type(pub).publish.__get__(pub)
         count = pub.get_subscription_count
         n_local = len(local)
-        typed = [s.callback for s in local if not s.raw]
-        raw = [s.callback for s in local if s.raw]
+        # a marine_gnc node's subscription takes bytes from DDS (bounded before it
+        # deserializes) and message objects from here (``typed_callback``)
+        typed = [getattr(s, 'typed_callback', None) or s.callback for s in local
+                 if not s.raw or hasattr(s, 'typed_callback')]
+        raw = [s.callback for s in local if s.raw and not hasattr(s, 'typed_callback')]
         msg_type = pub.msg_type
         queue = self.queue
         owner = self.owner
+        note = getattr(pub, 'note_sent', None)      # the lockstep progress of the sender
 
         def publish(msg) -> None:
             # from another thread (a node's own, e.g. bag_player's playback), or somebody
@@ -251,6 +257,8 @@ class IntraProcess:
                 queue.append((cb, obj))
             for cb in raw:
                 queue.append((cb, data))
+            if note is not None:
+                note(msg)
         return publish
 
 
@@ -282,11 +290,11 @@ def main(args: list[str] | None = None) -> int:
     except ValueError as exc:
         print(exc, file=sys.stderr)
         return 2
-    c.init_process(argv)
     nodes: list = []
     executor = None
     code = 0
     try:
+        c.init_process(argv)
         for name in names:
             nodes.append(c.build_node(node_class(name)))
         executor = IntraProcess(c.make_executor())
@@ -303,6 +311,8 @@ def main(args: list[str] | None = None) -> int:
         for node in reversed(nodes):
             node.destroy_node()
         c.shutdown_quietly()
+    if args is None:
+        c.exit_now(code)    # within 1 s of SIGINT (the interpreter's teardown is 0.3-0.5 s)
     return code
 
 

@@ -215,7 +215,8 @@ class VisualizationNode(c.GncNode):
 
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc visualization``."""
-    return c.run(lambda: VisualizationNode(), args)
+    return c.run(lambda: VisualizationNode(), args, lambda over: (list(viz.PARAMS), ''),
+                 __doc__, 'visualization')
 
 
 if __name__ == '__main__':

@@ -25,7 +25,8 @@ import yaml
 
 from marine_gnc.config import ConfigError
 from marine_gnc.runs import analysis
-from marine_gnc.runs.dp_stack import DEFAULT_DATUM, scenario_stack
+from marine_gnc.loops.datum import datum_radians
+from marine_gnc.runs.dp_stack import scenario_stack
 from marine_gnc.runs.scenario import load_scenario, plot, Scenario
 
 #: Integer-typed parameters; every other number given on the command line is a double.
@@ -58,8 +59,7 @@ def run_info(sc: Scenario, overrides: dict) -> analysis.RunInfo:
     parameters), as the ROS runner stores it in the bag."""
     sim_p = dict(sc.nodes.get('simulator') or {})
     sim_p.update(overrides.get('simulator', {}))
-    datum = (float(sim_p.get('datum_lat', DEFAULT_DATUM[0])),
-             float(sim_p.get('datum_lon', DEFAULT_DATUM[1])))
+    datum = datum_radians(sim_p)        # datum_lat_deg/lon_deg, or the deprecated radians
     wave_tp = float(sim_p.get('wave_tp', 9.0))
     win = sim_p.get('gnss_dropout_windows', [])
     dropout = (float(win[0]), float(win[1])) if len(win) >= 2 and win[1] > win[0] else None

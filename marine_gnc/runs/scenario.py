@@ -3,7 +3,15 @@
 A scenario file (``config/scenarios/<name>.yaml``) names the nodes to start with their
 parameters (each in its own process, or with ``composed: true`` all of them in one process on
 one executor, as ``stack`` runs them), a timeline of setpoints and parameter changes in
-simulated time, and pass criteria. :func:`evaluate` turns the recorded time series into
+simulated time, and pass criteria. With ``params: <use case>`` the nodes and their
+parameters come from the use case's parameter file ``config/params/<use case>.yaml``, the
+file its launch file starts the nodes with (:mod:`marine_gnc.runs.use_cases`); the
+scenario's ``nodes`` then only add the run's own parameters (they win over the file). A
+timeline entry publishes a DP ``setpoint``, an autopilot ``heading`` (rad), ``speed``
+(m/s) or ``depth`` (m), or a ``route`` ([[N, E], ...], also given at the top level: sent
+before time starts), and ``set``s node parameters. ``criteria.figures`` judges any figure of
+the summary by its dotted path (``{cross_track.legs.2.rms: {max: 50.0}}``, ``min`` for a
+lower bound; :func:`judge_figures`). :func:`evaluate` turns the recorded time series into
 ``summary.json`` figures; :mod:`marine_gnc.runs.analysis` calls it (and :func:`plot`) on the
 series it reads from a run's bag, for the ``scenario`` runner and the ``analyze`` command
 alike.
@@ -21,7 +29,11 @@ from marine_gnc.metrics import dp as metrics
 from marine_gnc.config import Section, load_yaml, resolve
 from marine_gnc.kinematics import ssa
 
-KNOWN_NODES = ('simulator', 'kalman_observer', 'passive_observer', 'dp_controller', 'allocation')
+KNOWN_NODES = ('simulator', 'kalman_observer', 'passive_observer', 'dp_controller', 'allocation',
+               'autopilot', 'los_guidance', 'rrd_controller')
+#: timeline values published to the autopilot (std_msgs/Float64): key -> topic
+AUTOPILOT_SETPOINTS = {'heading': 'autopilot/heading', 'speed': 'autopilot/speed',
+                       'depth': 'autopilot/depth'}
 
 
 @dataclass
@@ -31,6 +43,10 @@ class Event:
     t: float
     setpoint: np.ndarray | None = None
     set: dict = field(default_factory=dict)
+    #: autopilot setpoints by key of AUTOPILOT_SETPOINTS (rad, m/s, m)
+    autopilot: dict = field(default_factory=dict)
+    #: a route [[N, E], ...] for guidance/waypoints
+    route: list | None = None
 
 
 @dataclass
@@ -50,6 +66,20 @@ class Scenario:
     criteria: dict
     #: run the nodes composed in one process (as ``stack``) instead of one process each
     composed: bool = False
+    #: the use case whose parameter file the nodes get (``params:``), or ''
+    use_case: str = ''
+    #: its parameter file (None without a use case)
+    params_file: Path | None = None
+    #: the scenario's own parameters per node (``nodes`` holds them merged with the file's)
+    own: dict = field(default_factory=dict)
+    #: topic remaps per node ({node: {from: to}}, the use case's)
+    remap: dict = field(default_factory=dict)
+    #: the route sent before time starts ([[N, E], ...]) or None
+    route: list | None = None
+    #: criteria on summary figures by dotted path: {path: {'max': x} or {'min': x}}
+    figure_criteria: dict = field(default_factory=dict)
+    #: s on a leg of the route before its cross-track figures count
+    settle: float = 60.0
 
     def setpoint_at(self, t: np.ndarray, initial: np.ndarray) -> np.ndarray:
         """The commanded DP setpoint at each time in ``t`` (rows [N, E, psi])."""
@@ -60,23 +90,45 @@ class Scenario:
         return out
 
 
+def _route(sec: Section, key: str) -> list:
+    a = sec.raw(key)
+    try:
+        arr = np.array(a, dtype=float)
+    except (TypeError, ValueError):
+        raise sec.error(key, 'expected a list of [North, East] points') from None
+    if arr.ndim != 2 or arr.shape[1] != 2 or not len(arr) or not np.all(np.isfinite(arr)):
+        raise sec.error(key, 'expected a list of [North, East] points')
+    return arr.tolist()
+
+
 def load_scenario(name: str) -> Scenario:
     """Read and check a scenario file; errors name the file and key."""
+    from marine_gnc.runs import use_cases
     path = resolve('scenarios', name)
     root = Section(load_yaml(path), path)
-    nodes_sec = root.sub('nodes')
-    nodes = {}
+    uc = params_file = None
+    if root.has('params'):
+        uc, params_file = use_cases.resolve_scenario_params(root.string('params'))
+    nodes_sec = root.sub('nodes', {})
+    own = {node: {} for node in (uc.nodes if uc else ())}
     for node in nodes_sec.data:
         if node not in KNOWN_NODES:
             raise nodes_sec.error(node, f'unknown node; known: {", ".join(KNOWN_NODES)}')
+        if uc is not None and node not in uc.nodes:
+            raise nodes_sec.error(node, f'not a node of use case {uc.name} '
+                                        f'({", ".join(uc.nodes)})')
         params = nodes_sec.raw(node)
         if params is None:
             params = {}
         if not isinstance(params, dict):
             raise nodes_sec.error(node, 'expected a mapping of parameters')
-        nodes[node] = params
-    if 'simulator' not in nodes:
+        own[node] = params
+    if 'simulator' not in own:
         raise nodes_sec.error('simulator', 'a scenario needs the simulator')
+    if root.has('vessel'):      # the scenario's vessel: every node's, over the file's
+        for p in own.values():
+            p.setdefault('vessel', root.string('vessel'))
+    nodes = {n: use_cases.merged(params_file, n, p) for n, p in own.items()}
     timeline = []
     raw_tl = root.raw('timeline', [])
     if not isinstance(raw_tl, list):
@@ -92,8 +144,18 @@ def load_scenario(name: str) -> Scenario:
         sets = s.raw('set', {})
         if not isinstance(sets, dict) or any(n not in nodes for n in sets):
             raise s.error('set', f'expected a mapping of started nodes {sorted(nodes)}')
-        timeline.append(Event(s.number('t', nonneg=True), sp, sets))
+        ap = {k: s.number(k) for k in AUTOPILOT_SETPOINTS if s.has(k)}
+        route = _route(s, 'route') if s.has('route') else None
+        timeline.append(Event(s.number('t', nonneg=True), sp, sets, ap, route))
     crit = root.sub('criteria', {})
+    figures = {}
+    fsec = crit.sub('figures', {})
+    for key in fsec.data:
+        b = fsec.sub(key)
+        if set(b.data) - {'max', 'min'} or not b.data:
+            raise b.error('', 'expected max and/or min')
+        figures[key] = {k: b.number(k) for k in b.data}
+    vessel_default = nodes['simulator'].get('vessel', 'supply_vessel')
     return Scenario(
         name=root.string('name', path.stem), path=path,
         description=root.string('description', ''),
@@ -101,10 +163,127 @@ def load_scenario(name: str) -> Scenario:
         seed=int(root.number('seed', 1, nonneg=True)),
         lockstep=root.boolean('lockstep', True),
         real_time_factor=root.number('real_time_factor', 50.0, positive=True),
-        vessel=root.string('vessel', 'supply_vessel'), nodes=nodes, timeline=timeline,
+        vessel=root.string('vessel', vessel_default), nodes=nodes, timeline=timeline,
         criteria={k: crit.number(k) if not isinstance(crit.raw(k), list)
-                  else list(crit.array(k, (2,))) for k in crit.data},
-        composed=root.boolean('composed', False))
+                  else list(crit.array(k, (2,))) for k in crit.data if k != 'figures'},
+        composed=root.boolean('composed', False),
+        use_case=uc.name if uc else '', params_file=params_file, own=own,
+        remap=dict(uc.remap) if uc else {},
+        route=_route(root, 'route') if root.has('route') and 'los_guidance' in nodes
+        else None,
+        figure_criteria=figures, settle=root.number('settle', 60.0, nonneg=True))
+
+
+def figure(summary: dict, key: str):
+    """The figure of a summary at a dotted path (``cross_track.legs.2.rms``), or None."""
+    v = summary
+    for part in key.split('.'):
+        if isinstance(v, dict):
+            v = v.get(part, v.get(int(part)) if part.lstrip('-').isdigit() else None)
+        else:
+            return None
+    return v
+
+
+def judge_figures(summary: dict, figure_criteria: dict) -> dict:
+    """Check ``criteria.figures`` against the summary: each a criterion (a missing figure
+    fails); ``pass`` is then all criteria. Returns the summary."""
+    for key, bounds in figure_criteria.items():
+        v = figure(summary, key)
+        value = float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) \
+            else math.nan
+        ok = bool(math.isfinite(value))
+        if 'max' in bounds:
+            ok = ok and value <= bounds['max']
+        if 'min' in bounds:
+            ok = ok and value >= bounds['min']
+        summary['criteria'][key] = {'value': value, 'limit': bounds.get('max', bounds.get('min')),
+                                    'bounds': dict(bounds), 'pass': ok}
+    if figure_criteria:
+        summary['pass'] = bool(summary['criteria']) and \
+            all(c['pass'] for c in summary['criteria'].values())
+    return summary
+
+
+def reached_in_order(legs: list[int], n_wp: int) -> int:
+    """Waypoints reached in order from the sequence of active targets (repeats dropped):
+    target k -> k + 1 (or -1 after the last) reaches waypoint k; a first target k0 > 0
+    means the waypoints before it were passed at once or start the first leg. Counts up to
+    the first break of the order."""
+    if not legs:
+        return 0
+    n = legs[0]
+    for a, b in zip(legs, legs[1:]):
+        if a == -1 or (b != a + 1 and not (b == -1 and a == n_wp - 1)):
+            break
+        n = n_wp if b == -1 else b
+    return n
+
+
+def craft_figures(bag_path: Path | str, sc: Scenario) -> dict:
+    """Route and depth figures of a craft run from its bag (ground truth, the guidance's
+    active leg, the depth setpoints).
+
+    ``route``: waypoints reached in order (``guidance/active_leg``) and, per leg (target
+    waypoint k from k - 1), the RMS and max of the ground truth's cross-track error from
+    ``sc.settle`` s after the leg became active until it ended. ``depth``: for the last depth
+    setpoint z_d, the overshoot (fraction of the change) and the largest |z - z_d| over the
+    last 10 s of the run.
+    """
+    from marine_gnc.bags import BagReader
+    from marine_gnc.guidance.los import track_errors
+    gt, legs, depth_sp, routes = [], [], [], []
+    with BagReader(bag_path) as reader:
+        for topic, t_ns, m in reader.messages(['ground_truth/odom', 'guidance/active_leg',
+                                               'autopilot/depth', 'guidance/waypoints']):
+            topic = topic.lstrip('/')
+            if topic == 'ground_truth/odom':
+                p = m.pose.pose.position
+                gt.append((t_ns * 1e-9, p.x, p.y, p.z))
+            elif topic == 'guidance/active_leg':
+                legs.append((t_ns * 1e-9, int(m.data)))
+            elif topic == 'autopilot/depth':
+                depth_sp.append((t_ns * 1e-9, float(m.data)))
+            else:
+                routes.append([[q.pose.position.x, q.pose.position.y] for q in m.poses])
+    out: dict = {}
+    gt_a = np.array(gt) if gt else np.zeros((0, 4))
+    route = sc.route or (routes[-1] if routes else None)
+    if route is not None and legs:
+        seq = []
+        for _, k in legs:
+            if not seq or seq[-1] != k:
+                seq.append(k)
+        per_leg = {}
+        changes = [(t, k) for i, (t, k) in enumerate(legs) if i == 0 or legs[i - 1][1] != k]
+        ends = [t for t, _ in changes[1:]] + [gt_a[-1, 0] if len(gt_a) else math.inf]
+        for (t0, k), t1 in zip(changes, ends):
+            if k <= 0 or k >= len(route):
+                continue
+            a, b = np.asarray(route[k - 1], float), np.asarray(route[k], float)
+            alpha = math.atan2(b[1] - a[1], b[0] - a[0])
+            sel = (gt_a[:, 0] >= t0 + sc.settle) & (gt_a[:, 0] <= t1)
+            if not sel.any():
+                continue
+            e = np.array([track_errors(q[1:3], a, alpha)[1] for q in gt_a[sel]])
+            per_leg[int(k)] = {'rms': metrics.rms(e), 'max_abs': float(np.abs(e).max()),
+                               'samples': int(sel.sum()), 'from': float(t0),
+                               'to': float(t1)}
+        out['route'] = {'waypoints': len(route), 'targets': seq,
+                        'reached_in_order': reached_in_order(seq, len(route)),
+                        'finished': bool(seq and seq[-1] == -1), 'legs': per_leg}
+    if depth_sp and len(gt_a):
+        t_d, z_d = depth_sp[-1]
+        z0 = float(np.interp(t_d, gt_a[:, 0], gt_a[:, 3]))
+        after = gt_a[:, 0] >= t_d
+        sign = math.copysign(1.0, z_d - z0) if z_d != z0 else 1.0
+        over = max(0.0, float(np.max(sign * (gt_a[after, 3] - z_d)))) if after.any() else 0.0
+        last = gt_a[:, 0] >= gt_a[-1, 0] - 10.0
+        out['depth'] = {'setpoint': z_d, 'start': z0, 't_step': t_d,
+                        'overshoot_fraction': over / abs(z_d - z0) if z_d != z0 else 0.0,
+                        'final_error_max': float(np.max(np.abs(gt_a[last, 3] - z_d))),
+                        'final_depth': float(gt_a[-1, 3])}
+    return out
 
 
 @dataclass

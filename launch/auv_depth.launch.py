@@ -1,0 +1,25 @@
+"""NPS AUV II depth autopilot (pitch-and-depth sliding mode).
+
+    ros2 launch marine_gnc auv_depth.launch.py
+    ros2 launch marine_gnc auv_depth.launch.py namespace:=vessel2   # a second vessel, own clock
+
+Nodes: simulator, autopilot, with the parameter file config/params/auv_depth.yaml (the scenario
+runner starts the same nodes from the same file: config/scenarios/auv_depth.yaml).
+Arguments (defaults): namespace:="", vessel:=auv, law:=pid, real_time_factor:=1.0,
+lockstep:=false, params_file:=<share>/config/params/auv_depth.yaml.
+    law: pid | lq | feedback_linearization | backstepping | sliding_mode | sliding_mode_eigen |
+        los_backstepping
+Every node is required: one that exits (a refused parameter, a vessel it cannot use) ends the
+launch with its reason. Then: ros2 topic pub --once autopilot/depth std_msgs/msg/Float64
+"{data: 10.0}".
+
+The description is built by marine_gnc.runs.use_cases.generate_launch_description, which
+imports launch and launch_ros (test/test_launch_files.py checks it without them).
+"""
+
+from marine_gnc.runs.use_cases import generate_launch_description as _use_case
+
+
+def generate_launch_description():
+    """The launch description of use case auv_depth."""
+    return _use_case('auv_depth')

@@ -1,0 +1,26 @@
+"""Weather-optimal position control (13.3.10): bow into the weather.
+
+    ros2 launch marine_gnc wopc.launch.py
+    ros2 launch marine_gnc wopc.launch.py namespace:=vessel2   # a second vessel, own clock
+
+Nodes: simulator, kalman_observer, dp_controller, allocation, with the parameter file
+config/params/wopc.yaml (the scenario runner starts the same nodes from the same file:
+config/scenarios/wopc_turning_weather.yaml).
+Arguments (defaults): namespace:="", vessel:=supply_vessel, law:=wopc, real_time_factor:=1.0,
+lockstep:=false, params_file:=<share>/config/params/wopc.yaml.
+    law: pid | lqr | pd_bias | backstepping | backstepping_accel | wopc | fl_ned | fl_body |
+        adaptive_fl | wohc
+Every node is required: one that exits (a refused parameter, a vessel it cannot use) ends the
+launch with its reason. Then publish the position to hold on dp/setpoint (its heading is not
+used).
+
+The description is built by marine_gnc.runs.use_cases.generate_launch_description, which
+imports launch and launch_ros (test/test_launch_files.py checks it without them).
+"""
+
+from marine_gnc.runs.use_cases import generate_launch_description as _use_case
+
+
+def generate_launch_description():
+    """The launch description of use case wopc."""
+    return _use_case('wopc')
