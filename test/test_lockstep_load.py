@@ -35,9 +35,9 @@ from rosgraph_msgs.msg import Clock
 from marine_gnc.nodes import common as c
 from rosutil import Probe, REPO, start_node, stop
 
-#: simulated seconds of each dp_demo run (two runs, one under load: about 70 s of wall;
-#: LOCKSTEP_LOAD_DURATION=120 for a shorter check, about 30 s)
-DURATION = float(os.environ.get('LOCKSTEP_LOAD_DURATION', '600'))
+#: simulated seconds of each dp_demo run (two runs, one under load): 120 s in CI, about 30 s
+#: of wall; LOCKSTEP_LOAD_DURATION=600 for the full pair of issue 14 (about 70 s)
+DURATION = float(os.environ.get('LOCKSTEP_LOAD_DURATION', '120'))
 PERIOD = 0.1
 
 

@@ -111,7 +111,9 @@ def _run(loop: dict, domain_id: int, tmp) -> np.ndarray:
         probe.close()
 
 
-@pytest.mark.parametrize('name', sorted(LOOPS))
+# the container-ship autopilot and passive_observer + pd_bias pairs run under a CPU hog in
+# test_lockstep_load.py (the same loops, the stronger check); this one keeps the third
+@pytest.mark.parametrize('name', ['kalman_observer_backstepping'])
 def test_two_seeded_lockstep_runs_are_identical(name, domain_id, tmp_path):
     """Two runs, same seed: every ground-truth sample up to 40 s equal, bit for bit."""
     a = _run(LOOPS[name], domain_id, tmp_path / 'a')
