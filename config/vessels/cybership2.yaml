@@ -69,6 +69,9 @@ propulsion:
 # experiment of [H] Section 13.3.12 (config/scenarios/cs2_spath.yaml) on the same craft;
 # explicit parameters override them.
 defaults:
+  simulator:
+    initial_speed: 0.1          # start at the S-path speed u_d (m/s) [H 13.3.12]; the
+                                # craft has no service speed (1 m/s otherwise)
   los_guidance:
     method: enclosure           # enclosure-based LOS (13.536) [H 13.3.12]
     ship_lengths:               # in ship lengths L = main.L

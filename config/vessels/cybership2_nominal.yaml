@@ -77,6 +77,9 @@ propulsion:
 # are those of the S-path experiment, config/scenarios/cs2_spath.yaml (and of the runs of
 # test/test_los_node.py and the cs2_spath golden run, which give them explicitly).
 defaults:
+  simulator:
+    initial_speed: 0.1          # start at the S-path speed u_d (m/s) [H 13.3.12]; the
+                                # craft has no service speed (1 m/s otherwise)
   los_guidance:
     method: enclosure           # enclosure-based LOS (13.536) [H 13.3.12]
     ship_lengths:               # in ship lengths L = main.L

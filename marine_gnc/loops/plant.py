@@ -147,8 +147,14 @@ def vessel_specs() -> list[ParamSpec]:
     return specs
 
 
-def craft_specs(craft: Craft) -> list[ParamSpec]:
-    """The simulator's parameters after ``vessel`` for a craft (declaration order)."""
+def craft_specs(craft: Craft, vessel_name: str | None = None) -> list[ParamSpec]:
+    """The simulator's parameters after ``vessel`` for a craft (declaration order), with the
+    ``defaults.simulator`` section of the vessel YAML ``vessel_name`` when given
+    (:mod:`marine_gnc.loops.craft_defaults`, as the guidance and the autopilot take theirs)."""
+    if vessel_name is not None:
+        from marine_gnc.loops.craft_defaults import node_section, with_defaults
+        path, values = node_section(vessel_name, 'simulator')
+        return with_defaults(craft_specs(craft), values, path, 'defaults.simulator')
     service = float(getattr(craft, 'service_speed', 1.0))
     specs = _time_specs() + [
         ParamSpec('seed', 1, 'seed of current variation and sensor noise', lo=0,
@@ -191,7 +197,8 @@ def plant_specs(vessel_name: str, model: VesselModel | Craft | None = None) -> l
     """The simulator's parameters after ``vessel`` for the vessel or craft ``vessel_name``
     (``model``: the loaded vessel/craft, to save loading it again)."""
     if is_craft_vessel(vessel_name):
-        return craft_specs(model if model is not None else load_craft(vessel_name))
+        return craft_specs(model if model is not None else load_craft(vessel_name),
+                           vessel_name)
     return vessel_specs()
 
 
@@ -569,7 +576,7 @@ class CraftPlantLoop(PlantLoop):
 
     def __init__(self, vessel_name: str, values: dict, craft: Craft | None = None):
         self.craft = load_craft(vessel_name) if craft is None else craft
-        super().__init__(vessel_name, values, craft_specs(self.craft))
+        super().__init__(vessel_name, values, craft_specs(self.craft, vessel_name))
         v = self.values
         seed = v['seed']
         self.load = ConstantLoad(np.array(v['external_load'], dtype=float))
