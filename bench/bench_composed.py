@@ -41,8 +41,8 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'bench'))
 
-from bench_latency import _start, _stop, RELAY  # noqa: E402
-from marine_gnc.runs.dp_stack import scenario_stack  # noqa: E402
+from bench_closed_loop import in_process  # noqa: E402
+from bench_latency import _start, _stop, Driver, RELAY, wait_matched  # noqa: E402
 from marine_gnc.runs.scenario import load_scenario  # noqa: E402
 
 LOOP = ('simulator', 'kalman_observer', 'dp_controller', 'allocation')
@@ -86,15 +86,6 @@ def start_loop(composed: bool, params: dict, env: dict, tmp: Path, tag: str) -> 
                                         '--ros-args', '--params-file', str(pf)], env)]
     return [_start(f'{tag}_{n}', ['-m', f'marine_gnc.nodes.{n}', '--ros-args', '--params-file',
                                   str(pf)], env) for n in params]
-
-
-def in_process(duration: float) -> float:
-    """Simulated seconds per wall second of the four loop objects in one process, no ROS."""
-    stack = scenario_stack(load_scenario('dp_demo'))
-    stack.record = False
-    t0 = time.perf_counter()
-    stack.run(duration)
-    return duration / (time.perf_counter() - t0)
 
 
 def clock_rtf(composed: bool, duration: float, tmp: Path, offset: int) -> float:
@@ -164,9 +155,7 @@ def latency(rate: float, seconds: float, mode: str, offset: int) -> dict:
     driver node)."""
     import rclpy
     from rclpy.context import Context
-    from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
 
-    from marine_gnc.kinematics import ned_to_llh
     from marine_gnc.nodes import common as c
     from marine_gnc.nodes.stack import IntraProcess, node_class
 
@@ -187,58 +176,13 @@ def latency(rate: float, seconds: float, mode: str, offset: int) -> dict:
             chain_nodes.append(node_class(n)(context=ctx))
             ex.add_node(chain_nodes[-1])
     ex.add_node(node)
-    sent: dict[int, float] = {}
-    chain: list[float] = []
-    echo: list[float] = []
-
-    def on_cmd(msg):
-        t0 = sent.get(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-        if t0 is not None:
-            chain.append(time.perf_counter() - t0)
-
-    def on_echo(msg):
-        t0 = sent.get(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-        if t0 is not None:
-            echo.append(time.perf_counter() - t0)
-
-    node.create_subscription(JointState, c.ACTUATOR_COMMAND, on_cmd, c.RELIABLE_QOS)
-    node.create_subscription(Imu, 'bench/echo', on_echo, 10)
-    pub_imu = node.create_publisher(Imu, c.IMU, c.SENSOR_QOS)
-    pub_gnss = node.create_publisher(NavSatFix, c.GNSS, c.SENSOR_QOS)
-    lat, lon, _ = ned_to_llh(0.0, 0.0, 0.0, c.DEFAULT_DATUM_LAT, c.DEFAULT_DATUM_LON)
-    k = [0]
-
-    def tick():
-        stamp = node.get_clock().now().to_msg()
-        key = stamp.sec * 1_000_000_000 + stamp.nanosec
-        if k[0] % max(1, int(round(rate))) == 0:
-            fix = NavSatFix()
-            fix.header.stamp = stamp
-            fix.header.frame_id = 'gnss_link'
-            fix.status.status = NavSatStatus.STATUS_FIX
-            fix.latitude, fix.longitude = math.degrees(lat), math.degrees(lon)
-            pub_gnss.publish(fix)
-        imu = Imu()
-        imu.header.stamp = stamp
-        imu.header.frame_id = c.IMU_FRD
-        imu.orientation = c.quat_msg(0.0, 0.0, 0.1)
-        if time.perf_counter() >= warm:
-            sent[key] = time.perf_counter()
-        pub_imu.publish(imu)
-        k[0] += 1
-
+    drv = Driver(node, rate)
     try:
-        need_echo = 0 if mode == 'driver' else 1
-        t_end = time.monotonic() + 30.0     # discovery: every path matched
-        while time.monotonic() < t_end and (
-                pub_imu.get_subscription_count() < 1 + need_echo
-                or pub_gnss.get_subscription_count() < 1
-                or node.count_publishers(c.ACTUATOR_COMMAND) < 1):
-            ex.spin_once(timeout_sec=0.05)
-        warm = time.perf_counter() + 3.0     # filter start, matching
+        wait_matched(ex, drv, relay=mode != 'driver')
+        drv.warm = time.perf_counter() + 3.0     # filter start, matching
         t_stop = time.perf_counter() + seconds + 3.0
         # the driver's ticks come from a wall-clock timer on the executor
-        node.create_timer(1.0 / rate, tick)
+        node.create_timer(1.0 / rate, drv.tick)
         if mode == 'driver':
             ex.connect()
         while time.perf_counter() < t_stop:
@@ -253,7 +197,7 @@ def latency(rate: float, seconds: float, mode: str, offset: int) -> dict:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
         _stop(procs)
-    return {'chain': np.array(chain), 'echo': np.array(echo), 'sent': len(sent)}
+    return drv.result()
 
 
 def _pct(x: np.ndarray, q: float) -> float:
@@ -272,7 +216,7 @@ def main() -> None:
     print(f'dp_demo, lockstep, {args.duration:.0f} s simulated; machine: {os.cpu_count()} '
           f'cores; executor: {os.environ.get("MARINE_GNC_EXECUTOR", "events")}', flush=True)
     if 'rtf' in only:
-        base = in_process(args.duration)
+        base = in_process(args.duration)[0]      # wall, as the two runs below
         sep = clock_rtf(False, args.duration, tmp, 1)
         comp = clock_rtf(True, args.duration, tmp, 2)
         print(f'  {"real-time factor":52s} {"RTF":>7s} {"/ 4 processes":>14s}')

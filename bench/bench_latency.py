@@ -65,15 +65,85 @@ def _stop(procs: list) -> None:
             os.killpg(p.pid, signal.SIGKILL)
 
 
+class Driver:
+    """The sensor drivers' side of the chain on ``node``: each :meth:`tick` publishes
+    ``imu/data`` (and ``gnss/fix`` every ``rate`` ticks, at the datum) stamped with the
+    wall clock; every ``actuators/command`` and relay echo is timed back to the IMU message
+    it carries the stamp of (from ``warm``, a ``perf_counter`` time, on)."""
+
+    def __init__(self, node, rate: float):
+        from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
+
+        from marine_gnc.kinematics import ned_to_llh
+        from marine_gnc.nodes import common as c
+
+        self.node, self.c, self.Imu = node, c, Imu
+        self.every = max(1, int(round(rate)))
+        self.warm = math.inf
+        self.k = 0
+        self.sent: dict[int, float] = {}
+        self.chain: list[float] = []
+        self.echo: list[float] = []
+        node.create_subscription(JointState, c.ACTUATOR_COMMAND, self._timed(self.chain),
+                                 c.RELIABLE_QOS)
+        node.create_subscription(Imu, 'bench/echo', self._timed(self.echo), 10)
+        self.pub_imu = node.create_publisher(Imu, c.IMU, c.SENSOR_QOS)
+        self.pub_gnss = node.create_publisher(NavSatFix, c.GNSS, c.SENSOR_QOS)
+        lat, lon, _ = ned_to_llh(0.0, 0.0, 0.0, c.DEFAULT_DATUM_LAT, c.DEFAULT_DATUM_LON)
+        self.fix = NavSatFix()          # the same fix each second, only the stamp changes
+        self.fix.header.frame_id = 'gnss_link'
+        self.fix.status.status = NavSatStatus.STATUS_FIX
+        self.fix.latitude, self.fix.longitude = math.degrees(lat), math.degrees(lon)
+
+    @staticmethod
+    def _key(stamp) -> int:
+        return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+    def _timed(self, into: list):
+        def back(msg):
+            t0 = self.sent.get(self._key(msg.header.stamp))
+            if t0 is not None:
+                into.append(time.perf_counter() - t0)
+        return back
+
+    def matched(self, relay: bool) -> bool:
+        """Every path of the graph matched (the relay's subscription too if ``relay``)."""
+        return (self.pub_imu.get_subscription_count() >= 1 + relay
+                and self.pub_gnss.get_subscription_count() >= 1
+                and self.node.count_publishers(self.c.ACTUATOR_COMMAND) >= 1)
+
+    def tick(self) -> None:
+        stamp = self.node.get_clock().now().to_msg()
+        if self.k % self.every == 0:
+            self.fix.header.stamp = stamp
+            self.pub_gnss.publish(self.fix)
+        imu = self.Imu()
+        imu.header.stamp = stamp
+        imu.header.frame_id = self.c.IMU_FRD
+        imu.orientation = self.c.quat_msg(0.0, 0.0, 0.1)
+        if time.perf_counter() >= self.warm:
+            self.sent[self._key(stamp)] = time.perf_counter()
+        self.pub_imu.publish(imu)
+        self.k += 1
+
+    def result(self) -> dict:
+        """Latency samples (s) of the chain and the relay, and the IMU messages timed."""
+        return {'chain': np.array(self.chain), 'echo': np.array(self.echo),
+                'sent': len(self.sent)}
+
+
+def wait_matched(ex, drv: Driver, relay: bool, timeout: float = 30.0) -> None:
+    """Spin ``ex`` until every path of the graph is matched (discovery) or ``timeout``."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end and not drv.matched(relay):
+        ex.spin_once(timeout_sec=0.05)
+
+
 def measure(rate: float, seconds: float, env: dict) -> dict:
     """Latency samples (s) of the GNC chain and of the relay round trip at ``rate`` Hz."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
-    from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
-
-    from marine_gnc.kinematics import ned_to_llh
-    from marine_gnc.nodes import common as c
 
     procs = [_start(n, ['-m', f'marine_gnc.nodes.{n}'], env)
              for n in ('kalman_observer', 'dp_controller', 'allocation')]
@@ -83,57 +153,16 @@ def measure(rate: float, seconds: float, env: dict) -> dict:
     node = rclpy.create_node('bench_latency', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    sent: dict[int, float] = {}
-    chain: list[float] = []
-    echo: list[float] = []
-
-    def on_cmd(msg):
-        t0 = sent.get(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-        if t0 is not None:
-            chain.append(time.perf_counter() - t0)
-
-    def on_echo(msg):
-        t0 = sent.get(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-        if t0 is not None:
-            echo.append(time.perf_counter() - t0)
-
-    node.create_subscription(JointState, c.ACTUATOR_COMMAND, on_cmd, c.RELIABLE_QOS)
-    node.create_subscription(Imu, 'bench/echo', on_echo, 10)
-    pub_imu = node.create_publisher(Imu, c.IMU, c.SENSOR_QOS)
-    pub_gnss = node.create_publisher(NavSatFix, c.GNSS, c.SENSOR_QOS)
+    drv = Driver(node, rate)
     try:
-        t_end = time.monotonic() + 30.0     # discovery: every path matched
-        while time.monotonic() < t_end and (
-                pub_imu.get_subscription_count() < 2 or pub_gnss.get_subscription_count() < 1
-                or node.count_publishers(c.ACTUATOR_COMMAND) < 1):
-            ex.spin_once(timeout_sec=0.05)
+        wait_matched(ex, drv, relay=True)
         period = 1.0 / rate
-        k = 0
         t_next = time.perf_counter()
         t_stop = t_next + seconds + 3.0      # 3 s warm-up: filter start, matching
-        warm = t_next + 3.0
+        drv.warm = t_next + 3.0
         while time.perf_counter() < t_stop:
-            now = time.perf_counter()
-            if now >= t_next:
-                stamp = node.get_clock().now().to_msg()
-                key = stamp.sec * 1_000_000_000 + stamp.nanosec
-                if k % max(1, int(round(rate))) == 0:
-                    lat, lon, _ = ned_to_llh(0.0, 0.0, 0.0, c.DEFAULT_DATUM_LAT,
-                                             c.DEFAULT_DATUM_LON)
-                    fix = NavSatFix()
-                    fix.header.stamp = stamp
-                    fix.header.frame_id = 'gnss_link'
-                    fix.status.status = NavSatStatus.STATUS_FIX
-                    fix.latitude, fix.longitude = math.degrees(lat), math.degrees(lon)
-                    pub_gnss.publish(fix)
-                imu = Imu()
-                imu.header.stamp = stamp
-                imu.header.frame_id = c.IMU_FRD
-                imu.orientation = c.quat_msg(0.0, 0.0, 0.1)
-                if now >= warm:
-                    sent[key] = time.perf_counter()
-                pub_imu.publish(imu)
-                k += 1
+            if time.perf_counter() >= t_next:
+                drv.tick()
                 t_next += period
             ex.spin_once(timeout_sec=max(0.0, min(0.002, t_next - time.perf_counter())))
         t_drain = time.monotonic() + 1.0
@@ -143,7 +172,7 @@ def measure(rate: float, seconds: float, env: dict) -> dict:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
         _stop(procs)
-    return {'chain': np.array(chain), 'echo': np.array(echo), 'sent': len(sent)}
+    return drv.result()
 
 
 def main() -> None:

@@ -10,7 +10,7 @@ RK4, in current, with a constant tau:
   Gunnerus, NTNU's MC-Lab toolbox, ``method='RK4'``): linear plus quadratic damping,
   rigid-body and added-mass Coriolis, current.
 - ours: ``VesselModel.step`` of the supply vessel (Example 13.4 with crossflow drag and
-  current), and the whole ``simulation.Plant.step`` (thruster dynamics, Gauss-Markov current,
+  current), and the whole ``sim.vessel.Plant.step`` (thruster dynamics, Gauss-Markov current,
   gusty wind, wave-drift force, wave motion), which is what the simulator node calls.
 - the container ship (``craft.rk4`` on the 9-state Son & Nomoto model) when present.
 
@@ -78,7 +78,7 @@ def main() -> None:
 
     plant = Plant(v, dt=dt, seed=1)
     plant.thrust_cmd[:] = 5e4
-    rows.append(('marine_gnc simulation.Plant.step (+actuators, env)', plant.step,
+    rows.append(('marine_gnc sim.vessel.Plant.step (+actuators, env)', plant.step,
                  args.steps))
 
     try:

@@ -97,17 +97,11 @@ def _to_qos(p: dict):
 def _qos_yaml(qos: list) -> str:
     """The ``offered_qos_profiles`` string of an MCAP channel (version 9), as rosbag2 and
     rosbags write it: the YAML of the list of profiles."""
-    from io import StringIO
     from rosbags.rosbag2.metadata import dump_qos_v9
-    from ruamel.yaml import YAML
     dumped = dump_qos_v9(list(qos))
     if isinstance(dumped, str):
         return dumped
-    stream = StringIO()
-    yaml = YAML(typ='safe')
-    yaml.default_flow_style = False
-    yaml.dump(dumped, stream)
-    return stream.getvalue().strip()
+    return _yaml_text(dumped).strip()
 
 
 class _McapFile:
@@ -209,7 +203,8 @@ def metadata_info(storage: str, splits: list, topics: list[TopicInfo], custom_da
     }
 
 
-def _yaml_text(data: dict) -> str:
+def _yaml_text(data: Any) -> str:
+    """``data`` as block-style YAML (ruamel safe dumper, as rosbag2's metadata)."""
     from io import StringIO
     from ruamel.yaml import YAML
     yaml = YAML(typ='safe')

@@ -41,7 +41,7 @@ from marine_gnc.guidance.los import Route, clean_route
 from marine_gnc.kinematics import ssa
 from marine_gnc.loops.base import OK, WARN, Loop, Status
 from marine_gnc.models.thrusters import ThrusterLayout
-from marine_gnc.params import ParamSpec
+from marine_gnc.params import ParamSpec, check_values
 
 # --------------------------------------------------------------------------- topics
 #: inputs (relative names, remappable)
@@ -367,12 +367,7 @@ class MarkerScene(Loop):
     # ------------------------------------------------------------------ parameters
     def validate(self, values: dict) -> str | None:
         """Reason to refuse a change of the live parameters, or None."""
-        for s in PARAMS:
-            if s.name in values:
-                reason = s.check(values[s.name])
-                if reason:
-                    return f'{s.name}: {reason}'
-        return None
+        return check_values(PARAMS, values)
 
     def apply(self, values: dict) -> None:
         """Take accepted changes (drawing scales and ``stale_after``)."""

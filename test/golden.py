@@ -131,6 +131,24 @@ def _rows_wrench(msgs, t_end):
 
 def run_loop(name: str, domain_id: int, tmp: Path) -> dict[str, np.ndarray]:
     """Run one loop of LOOPS across processes; arrays of what it published."""
+    from rosutil import start_node, stop
+
+    loop = LOOPS[name]
+    tmp.mkdir(parents=True, exist_ok=True)
+    procs = {n: start_node(n, p, tmp, remap=loop['remap'].get(n))
+             for n, p in loop['nodes'].items()}
+    try:
+        return probe_loop(name, domain_id, procs)
+    finally:
+        for p in procs.values():
+            stop(p)
+
+
+def probe_loop(name: str, domain_id: int, procs: dict,
+               probe_name: str = 'golden_probe') -> dict[str, np.ndarray]:
+    """Drive the started loop ``name`` of LOOPS (``procs``: its processes, whose logs a
+    failure shows): wait for its graph, send the setpoint, unpause the simulator, record
+    until ``t_end``; arrays of what it published."""
     from geometry_msgs.msg import PoseStamped, WrenchStamped
     from nav_msgs.msg import Odometry
     from rclpy.parameter import Parameter
@@ -140,16 +158,13 @@ def run_loop(name: str, domain_id: int, tmp: Path) -> dict[str, np.ndarray]:
     from std_msgs.msg import Float64
 
     from marine_gnc.nodes import common as c
-    from rosutil import Probe, start_node, stop
+    from rosutil import Probe
 
     loop = LOOPS[name]
-    tmp.mkdir(parents=True, exist_ok=True)
     t_end = loop['t_end']
-    procs = {n: start_node(n, p, tmp, remap=loop['remap'].get(n))
-             for n, p in loop['nodes'].items()}
     deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST)
-    probe = Probe(domain_id, 'golden_probe', use_sim_time=True)
+    probe = Probe(domain_id, probe_name, use_sim_time=True)
     try:
         probe.listen(Odometry, c.GT_ODOM, c.GROUND_TRUTH_QOS)
         probe.listen(JointState, c.ACTUATOR_COMMAND, deep)
@@ -200,8 +215,6 @@ def run_loop(name: str, domain_id: int, tmp: Path) -> dict[str, np.ndarray]:
         return out
     finally:
         probe.close()
-        for p in procs.values():
-            stop(p)
 
 
 def run_scenario(name: str, tmp: Path, keep_bag: Path | None = None) -> dict[str, np.ndarray]:

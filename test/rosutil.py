@@ -36,6 +36,21 @@ def start_node(name: str, params: dict, tmp: Path, module: str | None = None,
     return proc
 
 
+def route_msg(route, frame: str = 'map_ned'):
+    """nav_msgs/Path of (north, east) or (x, y) pairs in ``frame`` (the poses' own frames
+    left empty, orientation identity)."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as PathMsg
+    msg = PathMsg()
+    msg.header.frame_id = frame
+    for a, b in route:
+        ps = PoseStamped()
+        ps.pose.position.x, ps.pose.position.y = float(a), float(b)
+        ps.pose.orientation.w = 1.0
+        msg.poses.append(ps)
+    return msg
+
+
 def stop(proc, timeout: float = 10.0) -> int:
     """SIGINT the process group; SIGKILL after ``timeout``; return the exit code."""
     if proc.poll() is None:

@@ -27,9 +27,9 @@ from marine_gnc.control.dp_adaptive_fl import (DISTURBANCE_NAMES, THETA_NAMES, A
 from marine_gnc.control.dp_laws import REGISTRY
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.kinematics import Rz, ssa
-from marine_gnc.loops.dp import VESSEL, DPControlLoop, law_spec, parameter_specs
+from marine_gnc.loops.dp import law_spec, parameter_specs
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.params import defaults
+from test_loop_dp import settled_pid
 from test_passive_dp import CAP, DT, Loop, calm
 
 V = load_vessel()
@@ -269,17 +269,8 @@ def test_projection_holds_with_tenfold_adaptation_gains():
 # ----------------------------------------------------------------------------- loop, node
 
 
-def _values(**kw) -> dict:
-    v = defaults([VESSEL] + parameter_specs(V))
-    v.update(kw)
-    return v
-
-
 def test_estimates_on_diagnostics_and_bumpless_switches():
-    lp = DPControlLoop(V, _values(law='pid'))
-    lp.on_setpoint(np.zeros(3), 0.5)
-    for k in range(200):
-        lp.on_state(np.array([1.0, -2.0, 0.3]), np.zeros(3), 1.0 + 0.5 * k, 1.0 + 0.5 * k)
+    lp = settled_pid()
     f = lp.law.integral_tau(0.3)
     v = dict(lp.values, law='adaptive_fl')
     bad = dict(v, **{'adaptive_fl.c0': 0.5})

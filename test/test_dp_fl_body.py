@@ -30,10 +30,10 @@ from marine_gnc.control.dp_fl_body import FLBodyLaw, fl_body_gains
 from marine_gnc.control.dp_laws import REGISTRY
 from marine_gnc.kinematics import Rz
 from marine_gnc.loops.base import OK, WARN, Refused
-from marine_gnc.loops.dp import (STOP_TOLERANCE, VELOCITY_SETPOINT, VESSEL, DPControlLoop,
-                                 law_spec, parameter_specs)
+from marine_gnc.loops.dp import (STOP_TOLERANCE, VELOCITY_SETPOINT, DPControlLoop, law_spec,
+                                 parameter_specs)
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.params import defaults
+from test_loop_dp import values
 
 V = load_vessel()
 NO_CURRENT = np.zeros(2)
@@ -242,17 +242,11 @@ def test_twist_to_nu_frames():
 # ----------------------------------------------------------------------------- the loop
 
 
-def _values(**kw) -> dict:
-    v = defaults([VESSEL] + parameter_specs(V))
-    v.update(kw)
-    return v
-
-
 class ExactLoop:
     """DPControlLoop on the exact plant (no allocation), one state per 0.1 s."""
 
     def __init__(self, **kw):
-        self.lp = DPControlLoop(V, _values(**kw))
+        self.lp = DPControlLoop(V, values(**kw))
         self.x = np.zeros(6)
         self.t = 0.0
         self.taus = []
@@ -323,7 +317,7 @@ def test_loop_follows_the_velocity_setpoint_then_stops_and_holds():
 
 
 def test_loop_refuses_bad_velocity_setpoints_with_reason():
-    lp = DPControlLoop(V, _values(law='fl_body'))
+    lp = DPControlLoop(V, values(law='fl_body'))
     lp.on_velocity_setpoint([0.5, 0.0, 0.0], 2.0, 2.0)
     for bad, match in (([0.5, np.nan, 0.0], 'non-finite'), ([0.5, 0.0], '3 values'),
                        ('fast', 'numeric')):

@@ -20,9 +20,9 @@ from marine_gnc.control.dp_fl_ned import FLNedLaw, fl_ned_gains
 from marine_gnc.control.dp_laws import REGISTRY
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.kinematics import Rz, ssa
-from marine_gnc.loops.dp import VESSEL, DPControlLoop, law_spec, parameter_specs
+from marine_gnc.loops.dp import law_spec, parameter_specs
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.params import defaults
+from test_loop_dp import settled_pid
 
 V = load_vessel()
 TARGET = np.array([10.0, -6.0, math.radians(30.0)])
@@ -183,17 +183,8 @@ def test_bad_designs_are_refused(kw, match):
     assert law.ki_ratio == 0.1 and np.allclose(np.diag(law.Kp), 0.08 ** 2)
 
 
-def _values(**kw) -> dict:
-    v = defaults([VESSEL] + parameter_specs(V))
-    v.update(kw)
-    return v
-
-
 def test_dp_controller_loop_runs_refuses_and_switches_bumpless():
-    lp = DPControlLoop(V, _values(law='pid'))
-    lp.on_setpoint(np.zeros(3), 0.5)
-    for k in range(200):
-        lp.on_state(np.array([1.0, -2.0, 0.3]), np.zeros(3), 1.0 + 0.5 * k, 1.0 + 0.5 * k)
+    lp = settled_pid()
     f = lp.law.integral_tau(0.3)
     # a bad fl_ned design is refused while pid runs (its parameters changed) ...
     bad = dict(lp.values, **{'fl_ned.ki_ratio': 2.5})

@@ -28,12 +28,12 @@ from marine_gnc.control.dp_wohc import WOHCLaw, weather_heading
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.environment import wave_drift_force, wind_force
 from marine_gnc.kinematics import Rz, ssa
-from marine_gnc.loops.dp import VESSEL, DPControlLoop, law_spec, parameter_specs
+from marine_gnc.loops.dp import law_spec, parameter_specs
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.params import defaults
 from marine_gnc.runs.dp_stack import scenario_stack
 from marine_gnc.runs.scenario import load_scenario
 from marine_gnc.sim.vessel import EnvironmentSettings, Plant
+from test_loop_dp import settled_pid, values
 
 V = load_vessel('supply_vessel')
 CAP = dof_capability(V.layout)
@@ -116,12 +116,6 @@ def ideal_run(law, env_of_t, duration, x0, sp=np.zeros(3), lag=2.0, ref=None):
     return np.array(rec)
 
 
-def _values(**kw) -> dict:
-    v = defaults([VESSEL] + parameter_specs(V))
-    v.update(kw)
-    return v
-
-
 # ----------------------------------------------------------------------------- the law
 
 
@@ -138,8 +132,8 @@ def test_registered_and_declared():
     tc = next(s for s in WOHCLaw.PARAMS if s.name == 'wohc.time_constant')
     assert tc.check(0.5) is not None and tc.check(200.0) is None
     # the defaults build the law (from_params), with the pid law's default gains
-    law = REGISTRY['wohc'].from_params(V, _values(law='wohc'))
-    pid = REGISTRY['pid'].from_params(V, _values(law='pid'))
+    law = REGISTRY['wohc'].from_params(V, values(law='wohc'))
+    pid = REGISTRY['pid'].from_params(V, values(law='pid'))
     np.testing.assert_array_equal(law.Kp, pid.Kp)
     np.testing.assert_array_equal(law.Ki, pid.Ki)
     assert law.params()['time_constant'] == 200.0
@@ -227,10 +221,7 @@ def test_bad_designs_are_refused_with_the_reason(kw, match):
 
 
 def test_dp_controller_loop_refuses_switches_and_keeps_the_integral():
-    lp = DPControlLoop(V, _values(law='pid'))
-    lp.on_setpoint(np.zeros(3), 0.5)
-    for k in range(200):
-        lp.on_state(np.array([1.0, -2.0, 0.3]), np.zeros(3), 1.0 + 0.5 * k, 1.0 + 0.5 * k)
+    lp = settled_pid()
     f = lp.law.integral_tau(0.3)
     r = lp.validate(dict(lp.values, **{'wohc.min_force': -5.0}), {'wohc.min_force'})
     assert r.startswith('wohc design refused: min_force must be a finite force >= 0')

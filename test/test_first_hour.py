@@ -21,7 +21,6 @@ import re
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
@@ -34,7 +33,8 @@ from marine_gnc.config import load_yaml, resolve
 from marine_gnc.guidance.los import track_errors
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.los_guidance import ACTIVE_LEG
-from rosutil import Probe, start_node, stop
+from marine_gnc.runs.scenario import reached_in_order
+from rosutil import Probe, route_msg, start_node, stop
 
 GT = {'state/odom': 'ground_truth/odom'}
 #: how simulated time runs (not the craft): lockstep, started paused. los_guidance is not
@@ -76,15 +76,7 @@ class RouteProbe(Probe):
         self.gt.append((c.stamp_to_sec(msg.header.stamp), p.x, p.y))
 
     def publish_route(self, route) -> None:
-        msg = Path()
-        msg.header.frame_id = c.MAP_NED
-        for north, east in route:
-            ps = PoseStamped()
-            ps.header.frame_id = c.MAP_NED
-            ps.pose.position.x, ps.pose.position.y = float(north), float(east)
-            ps.pose.orientation.w = 1.0
-            msg.poses.append(ps)
-        self.route_pub.publish(msg)
+        self.route_pub.publish(route_msg(route, c.MAP_NED))
 
     def sim_after(self, t_sim: float, wall_guard: float) -> bool:
         """Spin until simulated time passes ``t_sim`` (False on the wall-clock guard)."""
@@ -106,21 +98,6 @@ def leg_sequence(legs) -> list[int]:
         if not seq or seq[-1] != leg:
             seq.append(leg)
     return seq
-
-
-def reached_in_order(seq: list[int], n_wp: int) -> int:
-    """Waypoints reached in order from the sequence of targets: target k -> k + 1 (or -1
-    after the last) reaches waypoint k; a first target k0 > 0 means waypoints before it were
-    reached at once (approach_first: the craft started inside the circle of acceptance) or
-    are the start of the first leg. Counts up to the first break of the order."""
-    if not seq:
-        return 0
-    n = seq[0]
-    for a, b in zip(seq, seq[1:]):
-        if a == -1 or (b != a + 1 and not (b == -1 and a == n_wp - 1)):
-            break
-        n = n_wp if b == -1 else b
-    return n
 
 
 def census(tmp, probe: RouteProbe, t_from: float) -> dict:
@@ -283,12 +260,7 @@ def test_route_from_either_durability_taken_once(domain_id, tmp_path, durability
         want = 2 if durability == 'transient_local' else 1
         assert p.spin_until(lambda: pub.get_subscription_count() == want
                             and odom.get_subscription_count() > 0, 30.0)
-        msg = Path()
-        msg.header.frame_id = c.MAP_NED
-        for north, east in ((0.0, 0.0), (100.0, 0.0), (100.0, 100.0)):
-            ps = PoseStamped()
-            ps.pose.position.x, ps.pose.position.y = north, east
-            msg.poses.append(ps)
+        msg = route_msg(((0.0, 0.0), (100.0, 0.0), (100.0, 100.0)), c.MAP_NED)
         t = [10.0]
 
         def state(north):

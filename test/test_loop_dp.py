@@ -41,6 +41,16 @@ def loop(**kw) -> DPControlLoop:
     return DPControlLoop(V, values(**kw))
 
 
+def settled_pid() -> DPControlLoop:
+    """A pid loop held at the origin for 100 s with the vessel at [1, -2, 0.3] (an integral
+    force built up): the start of the bumpless-switch tests of the other laws."""
+    lp = loop(law='pid')
+    lp.on_setpoint(np.zeros(3), 0.5)
+    for k in range(200):
+        lp.on_state(np.array([1.0, -2.0, 0.3]), np.zeros(3), 1.0 + 0.5 * k, 1.0 + 0.5 * k)
+    return lp
+
+
 def info(lp: DPControlLoop) -> list[str]:
     return [text for _, text in lp.drain_log()]
 

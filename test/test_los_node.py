@@ -25,7 +25,7 @@ from std_msgs.msg import Float64, Int32
 
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.los_guidance import ACTIVE_LEG, LosGuidanceNode, path_to_waypoints
-from rosutil import REPO, NodeHarness, Probe, start_node, stop
+from rosutil import REPO, NodeHarness, Probe, route_msg, start_node, stop
 
 #: publish one nav_msgs/Path (reliable, transient local) like ``ros2 topic pub --once``
 ROUTE_PUB = r'''
@@ -293,16 +293,7 @@ class Harness(NodeHarness):
         self.spin_until(lambda: len(self.heading) > k, 2.0)
 
 
-def _path(points, frame='map_ned'):
-    from geometry_msgs.msg import PoseStamped
-    m = Path()
-    m.header.frame_id = frame
-    for x, y in points:
-        ps = PoseStamped()
-        ps.pose.position.x, ps.pose.position.y = float(x), float(y)
-        ps.pose.orientation.w = 1.0
-        m.poses.append(ps)
-    return m
+_path = route_msg          # the name the assertions below use
 
 
 def test_path_conversion_and_frames():

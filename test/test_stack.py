@@ -16,16 +16,14 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 import yaml
 
 import golden
-from marine_gnc.nodes import common as c
 from marine_gnc.nodes.stack import NODES
-from rosutil import Probe, REPO, stop
+from rosutil import REPO, stop
 
 
 def start_stack(names, params: dict, tmp, remap: dict | None = None):
@@ -47,58 +45,13 @@ def start_stack(names, params: dict, tmp, remap: dict | None = None):
 def run_composed(name: str, domain_id: int, tmp) -> dict[str, np.ndarray]:
     """One loop of ``golden.LOOPS`` with every node in one stack process; what it published
     (the columns of ``golden.run_loop``)."""
-    from geometry_msgs.msg import PoseStamped, WrenchStamped
-    from nav_msgs.msg import Odometry
-    from rclpy.parameter import Parameter
-    from rclpy.parameter_client import AsyncParameterClient
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
-
     loop = golden.LOOPS[name]
-    t_end = loop['t_end']
     proc = start_stack(list(loop['nodes']), loop['nodes'], tmp, loop['remap'])
-    deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST)
-    probe = Probe(domain_id, 'stack_probe', use_sim_time=True)
     try:
-        probe.listen(Odometry, c.GT_ODOM, c.GROUND_TRUTH_QOS)
-        probe.listen(JointState, c.ACTUATOR_COMMAND, deep)
-        probe.listen(WrenchStamped, c.CONTROL_TAU, deep)
-        topic, value = loop['setpoint']
-        pub = probe.node.create_publisher(PoseStamped, topic, c.RELIABLE_QOS)
-        consumers = [n for n in loop['nodes'] if n != 'simulator']
-        node = probe.node
-
-        def graph_ready():
-            return (set(consumers) <= set(node.get_node_names())
-                    and node.count_publishers(c.GT_ODOM) >= 1
-                    and node.count_publishers(c.ACTUATOR_COMMAND) >= 1
-                    and pub.get_subscription_count() >= 1)
-        assert probe.spin_until(graph_ready, 90.0), proc.log_path.read_text()[-2000:]
-        probe.spin_for(1.5)          # let the data paths match
-        pub.publish(c.make_pose(value, c.sec_to_stamp(0.0)))
-        probe.spin_for(0.5)
-        client = AsyncParameterClient(node, 'simulator')
-        assert client.wait_for_services(timeout_sec=30.0)
-        for _ in range(5):
-            fut = client.set_parameters([Parameter('paused', value=False)])
-            if probe.spin_until(fut.done, 5.0):
-                assert fut.result().results[0].successful
-                break
-        else:
-            raise AssertionError('simulator did not unpause')
-        gt = probe.msgs[c.GT_ODOM]
-        t_wall = time.monotonic() + 300.0
-        while time.monotonic() < t_wall and not (
-                gt and c.stamp_to_sec(gt[-1].header.stamp) >= t_end + 0.25):
-            probe.spin_for(0.2)
-        probe.spin_for(0.5)
+        out = golden.probe_loop(name, domain_id, {'stack': proc}, 'stack_probe')
         assert proc.poll() is None, proc.log_path.read_text()[-2000:]
-        return {'ground_truth': golden._rows_odom(gt, t_end),
-                'command': golden._rows_joint(probe.msgs[c.ACTUATOR_COMMAND], t_end),
-                'tau': golden._rows_wrench(probe.msgs[c.CONTROL_TAU], t_end)}
+        return out
     finally:
-        probe.close()
         stop(proc)
 
 

@@ -12,7 +12,6 @@ time line). ``~/reset`` clears the stamp history the same way without a jump.
 from __future__ import annotations
 
 import importlib
-import time
 
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
@@ -26,6 +25,7 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from marine_gnc.nodes.common import sec_to_stamp
+from rosutil import NodeHarness
 
 #: node module -> (class, input topic, message type)
 NODES = {
@@ -55,7 +55,11 @@ def _message(msg_type, t: float):
     return m
 
 
-class Harness:
+class Harness(NodeHarness):
+    """The node under test and a driver node (``helper``: /clock and the input)."""
+
+    spin = NodeHarness.spin_until       # the name the tests below use
+
     def __init__(self, name: str, domain_id: int):
         cls_name, self.topic, self.msg_type = NODES[name]
         self.ctx = Context()
@@ -63,24 +67,14 @@ class Harness:
         cls = getattr(importlib.import_module(f'marine_gnc.nodes.{name}'), cls_name)
         self.node = cls(context=self.ctx,
                         parameter_overrides=[Parameter('use_sim_time', value=True)])
-        self.driver = rclpy.create_node(f'driver_{name}', context=self.ctx)
-        self.clock = self.driver.create_publisher(Clock, '/clock', 10)
-        self.pub = self.driver.create_publisher(self.msg_type, self.topic, 10)
+        self.helper = rclpy.create_node(f'driver_{name}', context=self.ctx)
+        self.clock = self.helper.create_publisher(Clock, '/clock', 10)
+        self.pub = self.helper.create_publisher(self.msg_type, self.topic, 10)
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
-        self.ex.add_node(self.driver)
-        end = time.monotonic() + 10.0
-        while (self.pub.get_subscription_count() == 0
-               or self.clock.get_subscription_count() == 0) and time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.05)
-
-    def spin(self, until, timeout: float = 5.0) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.02)
-            if until():
-                return True
-        return False
+        self.ex.add_node(self.helper)
+        self.spin_until(lambda: self.pub.get_subscription_count() > 0
+                        and self.clock.get_subscription_count() > 0, 10.0)
 
     def set_clock(self, t: float) -> None:
         msg = Clock()
@@ -95,14 +89,8 @@ class Harness:
     def send(self, t: float) -> int:
         """Publish an input stamped t and return the node's refusals of that topic after it."""
         self.pub.publish(_message(self.msg_type, t))
-        self.spin(lambda: False, timeout=0.3)
+        self.spin_for(0.3)
         return self.refused()
-
-    def close(self) -> None:
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self.driver.destroy_node()
-        rclpy.shutdown(context=self.ctx)
 
 
 @pytest.fixture
@@ -130,7 +118,7 @@ def test_reset_service_clears_the_stamp_history(harness):
     h = harness
     h.set_clock(60.0)
     r0 = h.send(50.0)
-    client = h.driver.create_client(Trigger, f'/{h.node.get_name()}/reset')
+    client = h.helper.create_client(Trigger, f'/{h.node.get_name()}/reset')
     assert client.wait_for_service(timeout_sec=5.0)
     fut = client.call_async(Trigger.Request())
     assert h.spin(fut.done)

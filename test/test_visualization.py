@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -33,9 +32,8 @@ from marine_gnc.loops.base import Refused
 from marine_gnc.models.thrusters import ThrusterLayout
 from marine_gnc.nodes import common as c
 from marine_gnc.params import defaults
-from rosutil import Probe, start_node, stop
+from rosutil import REPO, Probe, route_msg, start_node, stop
 
-REPO = Path(__file__).resolve().parent.parent
 SUPPLY_L, SUPPLY_B = 76.2, 18.0
 ROUTE = [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]]
 
@@ -354,17 +352,6 @@ def _index(arr: MarkerArray) -> dict:
     return {(m.ns, m.id): m for m in arr.markers if m.action == Marker.ADD}
 
 
-def _path(route, frame='map_ned') -> PathMsg:
-    msg = PathMsg()
-    msg.header.frame_id = frame
-    for n, e in route:
-        ps = PoseStamped()
-        ps.pose.position.x, ps.pose.position.y = float(n), float(e)
-        ps.pose.orientation.w = 1.0
-        msg.poses.append(ps)
-    return msg
-
-
 class Feeder(Probe):
     """The test's side: publishes the inputs at 10 Hz, records markers and ground truth."""
 
@@ -441,7 +428,7 @@ def test_markers_across_processes_in_both_frames(feeder, tmp_path):
         feeder.inputs = {
             viz.STATE_ODOM: odom,
             viz.DP_SETPOINT: lambda: c.make_pose(sp, c.sec_to_stamp(t0[0])),
-            viz.WAYPOINTS: lambda: _path(ROUTE),
+            viz.WAYPOINTS: lambda: route_msg(ROUTE),
             viz.ACTUATOR_COMMAND: command}
         for topic, (cls, v) in guid.items():
             feeder.inputs[topic] = (lambda cls=cls, v=v: cls(data=v))
@@ -546,7 +533,7 @@ def test_los_point_from_the_los_guidance_process(feeder, tmp_path):
         # los_guidance takes routes from transient-local publishers (as ``setpoint`` sends)
         feeder.pubs[viz.WAYPOINTS] = feeder.node.create_publisher(PathMsg, viz.WAYPOINTS,
                                                                   c.LATCHED_QOS)
-        feeder.inputs = {viz.STATE_ODOM: odom, viz.WAYPOINTS: lambda: _path(ROUTE)}
+        feeder.inputs = {viz.STATE_ODOM: odom, viz.WAYPOINTS: lambda: route_msg(ROUTE)}
         need = [('los/point', 0), ('route/active_leg', 0), ('hull/estimate', 0)]
         ok = feeder.spin_until(lambda: feeder.last(viz.MARKERS, need) is not None, 60.0)
         assert ok, (node.log_path.read_text()[-3000:], guid.log_path.read_text()[-2000:])

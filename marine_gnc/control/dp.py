@@ -173,8 +173,7 @@ def pid_closed_loop_eigenvalues(M, D, Kp, Kd, Ki, psi: float = 0.0) -> np.ndarra
     """
     M, D, Kp, Kd, Ki = (np.asarray(a, dtype=float) for a in (M, D, Kp, Kd, Ki))
     Minv = np.linalg.inv(M)
-    c, s = math.cos(psi), math.sin(psi)
-    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    R = Rz(psi)
     U, sv, Vt = np.linalg.svd(Ki)
     r = int(np.sum(sv > 1e-12 * max(sv.max(), 1e-300))) if sv.max() > 0 else 0
     n = 6 + r

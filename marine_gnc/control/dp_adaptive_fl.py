@@ -53,6 +53,8 @@ import math
 import numpy as np
 
 from marine_gnc.control.dp import DPLaw, _vec3
+from marine_gnc.control.dp_fl_ned import _S
+from marine_gnc.control.dp_nonlinear import _positive
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.params import ParamSpec, n_values
 
@@ -88,11 +90,6 @@ ADAPTIVE_FL_PARAMS = (
               'projection box [lo, hi] of the model estimates, times their nominal value',
               validator=n_values((2,), positive=True)),
 )
-
-
-def _S(r: float) -> np.ndarray:
-    """S(r) with R_dot(psi) = R(psi) S(r) (yaw rotation, 3x3)."""
-    return np.array([[0.0, -r, 0.0], [r, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
 
 def model_parameters(M, D) -> np.ndarray:
@@ -155,12 +152,7 @@ def adaptive_fl_gains(wn=0.08, zeta=1.0, c0=0.04) -> tuple[np.ndarray, np.ndarra
     """
     w = _vec3('wn', wn, positive=True)
     z = _vec3('zeta', zeta, positive=True)
-    try:
-        c = float(c0)
-    except (TypeError, ValueError):
-        raise ValueError(f'c0 must be a number, got {c0!r}') from None
-    if not (math.isfinite(c) and c > 0):
-        raise ValueError(f'c0 must be positive and finite, got {c0}')
+    c = _positive('c0', c0)
     kp, kd = w * w, 2.0 * z * w
     # (iii) with beta -> 0; (i) c0 Kd + Kp > c0^2 follows from it (c0 < Kd, Kp > 0)
     if np.any(kd <= c):

@@ -39,7 +39,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from marine_gnc.control.dp import DPLaw, _vec3
+from marine_gnc.control.dp import _vec3
+from marine_gnc.control.dp_fl_ned import _S, ModelFeedbackLaw
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.params import ParamSpec, n_values
 
@@ -59,11 +60,6 @@ FL_BODY_PARAMS = (
               'eta~), K_eta per DOF; below the bandwidth', unit='1/s',
               validator=n_values((3,), positive=True)),
 )
-
-
-def _S(r: float) -> np.ndarray:
-    """S(r) with R_dot(psi) = R(psi) S(r) (yaw rotation, 3x3)."""
-    return np.array([[0.0, -r, 0.0], [r, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
 
 def fl_body_gains(bandwidth=0.1, zeta=1.0, integral: bool = True
@@ -97,7 +93,7 @@ def _position_gain(k, bandwidth) -> np.ndarray:
     return np.diag(k)
 
 
-class FLBodyLaw(DPLaw):
+class FLBodyLaw(ModelFeedbackLaw):
     """MIMO feedback linearization in BODY, (13.181)-(13.182); see the module docstring.
 
     Parameters
@@ -136,9 +132,7 @@ class FLBodyLaw(DPLaw):
     def __init__(self, M, D, bandwidth=0.1, zeta=1.0, integral: bool = True,
                  position_gain=0.04, coriolis=None, damping=None, tau_max=None,
                  feedforward: bool = True):
-        super().__init__(M, D, tau_max, feedforward)
-        self.coriolis = coriolis
-        self.damping = damping
+        super().__init__(M, D, coriolis, damping, tau_max, feedforward)
         self.Kp, self.Ki = fl_body_gains(bandwidth, zeta, integral)
         self.K_eta = _position_gain(position_gain, bandwidth)
         self.bandwidth, self.zeta, self.integral = bandwidth, zeta, bool(integral)
@@ -147,13 +141,6 @@ class FLBodyLaw(DPLaw):
         self.nu_d_dot: np.ndarray | None = None
         self.holding = True
         self._command: tuple[np.ndarray, np.ndarray] | None = None
-
-    @classmethod
-    def from_vessel(cls, vessel, **kw) -> 'FLBodyLaw':
-        """Build with M, D, C(nu) and the damping D(nu) nu of a vessel model."""
-        kw.setdefault('coriolis', vessel.C)
-        kw.setdefault('damping', vessel.damping)
-        return cls(vessel.M, vessel.D, **kw)
 
     @classmethod
     def from_params(cls, vessel, values: dict) -> 'FLBodyLaw':
@@ -190,12 +177,6 @@ class FLBodyLaw(DPLaw):
     def _integral_map(self, psi: float) -> np.ndarray:
         # tau_i = M a^b_i, a^b_i = -K_i z (BODY, independent of the heading)
         return -self.M @ self.Ki
-
-    def _n(self, nu: np.ndarray) -> np.ndarray:
-        """n(nu) = C(nu) nu + D(nu) nu of (13.180)."""
-        C = self.coriolis(nu) if self.coriolis is not None else np.zeros((3, 3))
-        d = self.D @ nu if self.damping is None else self.damping(nu)
-        return C @ nu + d
 
     def update(self, eta, nu, eta_d, eta_d_dot=None, eta_d_ddot=None, dt: float = 0.1,
                bias=None, tau_wind=None, tau_ff=None, nu_d=None, nu_d_dot=None) -> np.ndarray:

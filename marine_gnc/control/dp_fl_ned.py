@@ -79,7 +79,40 @@ def fl_ned_gains(wn=0.08, zeta=1.0, ki_ratio=0.1):
     return np.diag(w * w), np.diag(2.0 * z * w), np.diag(r * w ** 3)
 
 
-class FLNedLaw(DPLaw):
+class ModelFeedbackLaw(DPLaw):
+    """Base of the feedback-linearizing laws tau = M a^b + n(nu) (``fl_ned``, ``fl_body``):
+    the model's n(nu) = C(nu) nu + D(nu) nu of (13.180), (13.187) and the vessel it comes
+    from.
+
+    Parameters
+    ----------
+    coriolis : callable nu -> C(nu) (3x3), optional
+        e.g. ``vessel.C``; default none.
+    damping : callable nu -> D(nu) nu, optional
+        e.g. ``vessel.damping`` (linear plus quadratic drag); default D nu.
+    """
+
+    def __init__(self, M, D, coriolis=None, damping=None, tau_max=None,
+                 feedforward: bool = True):
+        super().__init__(M, D, tau_max, feedforward)
+        self.coriolis = coriolis
+        self.damping = damping
+
+    @classmethod
+    def from_vessel(cls, vessel, **kw) -> 'ModelFeedbackLaw':
+        """Build with M, D, C(nu) and the damping D(nu) nu of a vessel model."""
+        kw.setdefault('coriolis', vessel.C)
+        kw.setdefault('damping', vessel.damping)
+        return cls(vessel.M, vessel.D, **kw)
+
+    def _n(self, nu: np.ndarray) -> np.ndarray:
+        """n(nu) = C(nu) nu + D(nu) nu of (13.180), (13.187)."""
+        C = self.coriolis(nu) if self.coriolis is not None else np.zeros((3, 3))
+        d = self.D @ nu if self.damping is None else self.damping(nu)
+        return C @ nu + d
+
+
+class FLNedLaw(ModelFeedbackLaw):
     """MIMO feedback linearization in NED, (13.189)-(13.194); see the module docstring.
 
     Parameters
@@ -106,18 +139,9 @@ class FLNedLaw(DPLaw):
 
     def __init__(self, M, D, wn=0.08, zeta=1.0, ki_ratio=0.1, coriolis=None, damping=None,
                  tau_max=None, feedforward: bool = True):
-        super().__init__(M, D, tau_max, feedforward)
-        self.coriolis = coriolis
-        self.damping = damping
+        super().__init__(M, D, coriolis, damping, tau_max, feedforward)
         self.Kp, self.Kd, self.Ki = fl_ned_gains(wn, zeta, ki_ratio)
         self.wn, self.zeta, self.ki_ratio = wn, zeta, float(ki_ratio)
-
-    @classmethod
-    def from_vessel(cls, vessel, **kw) -> 'FLNedLaw':
-        """Build with M, D, C(nu) and the damping D(nu) nu of a vessel model."""
-        kw.setdefault('coriolis', vessel.C)
-        kw.setdefault('damping', vessel.damping)
-        return cls(vessel.M, vessel.D, **kw)
 
     @classmethod
     def from_params(cls, vessel, values: dict) -> 'FLNedLaw':
@@ -142,12 +166,6 @@ class FLNedLaw(DPLaw):
     def _integral_map(self, psi: float) -> np.ndarray:
         # tau_i = M a^b_i, a^b_i = R^T (-K_i z)
         return -self.M @ Rz(psi).T @ self.Ki
-
-    def _n(self, nu: np.ndarray) -> np.ndarray:
-        """n(nu) = C(nu) nu + D(nu) nu of (13.187)."""
-        C = self.coriolis(nu) if self.coriolis is not None else np.zeros((3, 3))
-        d = self.D @ nu if self.damping is None else self.damping(nu)
-        return C @ nu + d
 
     def _law(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff):
         R = Rz(eta[2])

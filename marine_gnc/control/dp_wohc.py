@@ -59,6 +59,7 @@ import math
 import numpy as np
 
 from marine_gnc.control.dp import DPLaw, PIDLaw, _vec3
+from marine_gnc.control.dp_nonlinear import _positive
 from marine_gnc.kinematics import ssa
 from marine_gnc.params import ParamSpec, n_values
 
@@ -90,18 +91,6 @@ WOHC_PARAMS = (
               'WOHC force estimate (N) below which the heading is held (full rate at twice)',
               lo=0.0, hi=1e7),
 )
-
-
-def _positive(name: str, v) -> float:
-    if isinstance(v, bool):
-        raise ValueError(f'{name} must be a number, got {v!r}')
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {v!r}') from None
-    if not (math.isfinite(f) and f > 0):
-        raise ValueError(f'{name} must be positive and finite, got {v!r}')
-    return f
 
 
 def weather_heading(w_ned) -> float:

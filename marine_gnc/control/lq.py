@@ -47,6 +47,13 @@ def _symmetric(name: str, X: np.ndarray) -> np.ndarray:
     return 0.5 * (X + X.T)
 
 
+def _psd(name: str, X: np.ndarray) -> np.ndarray:
+    """X (symmetric) unchanged if positive semi-definite (to rounding), else ValueError."""
+    if np.linalg.eigvalsh(X).min() < -1e-12 * max(1.0, np.abs(X).max()):
+        raise ValueError(f'{name} must be positive semi-definite')
+    return X
+
+
 def rank(X, tol: float | None = None) -> int:
     """Numerical rank (SVD; default tolerance max(shape) * eps * sigma_max, as Matlab)."""
     X = np.atleast_2d(np.asarray(X))
@@ -97,20 +104,29 @@ def is_stabilizable(A, B) -> tuple[bool, list[complex]]:
     return not bad, bad
 
 
-def _check_lq(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _system(A, B) -> tuple[np.ndarray, np.ndarray]:
+    """A (n x n) and B (n x m) of x_dot = A x + B u, checked."""
     A = _matrix('A', A)
     n = A.shape[0]
     if A.shape != (n, n):
         raise ValueError(f'A must be square, got {A.shape}')
-    B = _matrix('B', B, (n, None))
-    m = B.shape[1]
-    Q = _symmetric('Q', _matrix('Q', Q, (n, n)))
+    return A, _matrix('B', B, (n, None))
+
+
+def _input_weight(R, m: int) -> np.ndarray:
+    """R (m x m), symmetric positive definite."""
     R = _symmetric('R', _matrix('R', R, (m, m)))
     if np.linalg.eigvalsh(R).min() <= 0:
         raise ValueError('R must be positive definite')
-    if np.linalg.eigvalsh(Q).min() < -1e-12 * max(1.0, np.abs(Q).max()):
-        raise ValueError('Q must be positive semi-definite')
-    return A, B, Q, R
+    return R
+
+
+def _check_lq(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    A, B = _system(A, B)
+    n, m = B.shape
+    Q = _symmetric('Q', _matrix('Q', Q, (n, n)))
+    R = _input_weight(R, m)
+    return A, B, _psd('Q', Q), R
 
 
 def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -279,12 +295,6 @@ def _number(name: str, v) -> float:
     if not np.isfinite(f):
         raise ValueError(f'{name} must be finite, got {v!r}')
     return f
-
-
-def _psd(name: str, X: np.ndarray) -> np.ndarray:
-    if np.linalg.eigvalsh(X).min() < -1e-12 * max(1.0, np.abs(X).max()):
-        raise ValueError(f'{name} must be positive semi-definite')
-    return X
 
 
 def _signal(name: str, f: Signal | None, dim: int, times) -> Signal | None:
@@ -546,18 +556,12 @@ def lq_finite_horizon(A, B, C, Q, R, T: float, *, Qf=None, E=None, x_d: Signal |
         not positive semi-definite, R not positive definite, T <= t0, ``w`` without E, a
         signal of the wrong size or not finite, or a failed integration.
     """
-    A = _matrix('A', A)
-    n = A.shape[0]
-    if A.shape != (n, n):
-        raise ValueError(f'A must be square, got {A.shape}')
-    B = _matrix('B', B, (n, None))
-    m = B.shape[1]
+    A, B = _system(A, B)
+    n, m = B.shape
     C = _matrix('C', C, (None, n))
     p = C.shape[0]
     Q = _psd('Q', _symmetric('Q', _matrix('Q', Q, (p, p))))
-    R = _symmetric('R', _matrix('R', R, (m, m)))
-    if np.linalg.eigvalsh(R).min() <= 0:
-        raise ValueError('R must be positive definite')
+    R = _input_weight(R, m)
     if Qf is None:
         Qf = np.zeros((p, p))
     else:

@@ -181,18 +181,13 @@ class ReferenceModel3:
             self._Phi[dt] = (Phi, Gam)
         return self._Phi[dt]
 
-    def _field(self, s: np.ndarray) -> np.ndarray:
-        """Saturated vector field of the cascade; s is (3 states, 3 DOF)."""
-        out = np.zeros((3, 3))
-        for i in range(3):
-            out[:, i] = self._dof_field(i)(*s[:, i].tolist())
-        return out
-
     def _dof_field(self, i: int):
-        """The field of DOF i as a function of (r_f, x, v) in Python floats.
+        """The saturated vector field of the cascade for DOF i, as a function of
+        (r_f, x, v) in Python floats.
 
-        The same IEEE operations in the same order as the array form (bit for bit); the DOF
-        are decoupled, and a dozen numpy calls on 3-vectors cost more than this arithmetic.
+        The same IEEE operations in the same order as the former array form over the three
+        DOF (bit for bit); the DOF are decoupled, and a dozen numpy calls on 3-vectors cost
+        more than this arithmetic.
         """
         w, v_max, a_max = float(self.wn[i]), float(self._v_lim[i]), float(self._a_lim[i])
         ww, zw2, r = w * w, 2.0 * float(self.zeta[i]) * w, float(self._r[i])

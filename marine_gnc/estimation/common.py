@@ -24,10 +24,27 @@ Pure numpy/scipy, no ROS.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 import math
+from typing import Callable, Hashable, TypeVar
 
 import numpy as np
 from scipy.linalg import expm
+
+_T = TypeVar('_T')
+
+
+def cached(cache: OrderedDict, key: Hashable, make: Callable[[], _T], size: int = 32) -> _T:
+    """``cache[key]``, made by ``make()`` on a miss; beyond ``size`` entries the least
+    recently used one goes (the observers' discretizations per step length, mask, heading)."""
+    hit = cache.get(key)
+    if hit is not None:
+        cache.move_to_end(key)
+        return hit
+    hit = cache[key] = make()
+    if len(cache) > size:
+        cache.popitem(last=False)
+    return hit
 
 
 def scaled_expm(A: np.ndarray, B: np.ndarray, dt: float, tx: np.ndarray,

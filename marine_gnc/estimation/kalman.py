@@ -61,7 +61,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.stats import chi2
 
-from marine_gnc.estimation.common import (design_model, PositionWatch, rot2_split,
+from marine_gnc.estimation.common import (cached, design_model, PositionWatch, rot2_split,
                                           scaled_expm, scaled_van_loan)
 from marine_gnc.kinematics import ssa
 from marine_gnc.kinematics import remove_lever_arm
@@ -308,18 +308,10 @@ class DPKalmanFilter(PositionWatch):
 
     def _discrete(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Phi_0, Gamma_0, Q_d0 of the vessel-parallel model for step dt (LRU-cached)."""
-        key = round(dt * 1e9)
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            return hit
-        Phi, Qd = van_loan(self._A0, self._Qc, dt)
-        Gam = zoh_input(self._A0, self._B, dt)
-        hit = (Phi, Gam, Qd)
-        self._cache[key] = hit
-        if len(self._cache) > 32:
-            self._cache.popitem(last=False)
-        return hit
+        def make():
+            Phi, Qd = van_loan(self._A0, self._Qc, dt)
+            return Phi, zoh_input(self._A0, self._B, dt), Qd
+        return cached(self._cache, round(dt * 1e9), make)
 
     def _discrete_general(self, dt: float) -> tuple[np.ndarray, ...]:
         """Phi_0, Gamma_0 and the Van Loan integrals Q_m, Q_J, Q_K for q_N != q_E (cached).
@@ -328,24 +320,17 @@ class DPKalmanFilter(PositionWatch):
         Q_K are the integrals of the unit intensities J = diag(1, -1) and K = [[0, 1], [1, 0]]
         on the North/East bias (see :meth:`discretize`). All from the scaled model.
         """
-        key = ('general', round(dt * 1e9))
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            return hit
-        A, tx = self._A0, self._tx
-        Phi, Gam = scaled_expm(A, self._B, dt, tx, self._tu)
-        Qm = self._Qc.copy()
-        Qm[9, 9] = Qm[10, 10] = 0.5 * (self._q_bh[0] + self._q_bh[1])
-        QJ = np.zeros((NX, NX))
-        QJ[9, 9], QJ[10, 10] = 1.0, -1.0
-        QK = np.zeros((NX, NX))
-        QK[9, 10] = QK[10, 9] = 1.0
-        hit = (Phi, Gam) + tuple(scaled_van_loan(A, (Qm, QJ, QK), dt, tx))
-        self._cache[key] = hit
-        if len(self._cache) > 32:
-            self._cache.popitem(last=False)
-        return hit
+        def make():
+            A, tx = self._A0, self._tx
+            Phi, Gam = scaled_expm(A, self._B, dt, tx, self._tu)
+            Qm = self._Qc.copy()
+            Qm[9, 9] = Qm[10, 10] = 0.5 * (self._q_bh[0] + self._q_bh[1])
+            QJ = np.zeros((NX, NX))
+            QJ[9, 9], QJ[10, 10] = 1.0, -1.0
+            QK = np.zeros((NX, NX))
+            QK[9, 10] = QK[10, 9] = 1.0
+            return (Phi, Gam) + tuple(scaled_van_loan(A, (Qm, QJ, QK), dt, tx))
+        return cached(self._cache, ('general', round(dt * 1e9)), make)
 
     def discretize(self, dt: float, psi: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Phi, Gamma, Q_d of the 15-state model with R(psi) frozen over dt.

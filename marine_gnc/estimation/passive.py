@@ -66,9 +66,9 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg import expm
 
-from marine_gnc.estimation.common import design_model, PositionWatch, scaled_expm
+from marine_gnc.estimation.common import cached, design_model, PositionWatch, scaled_expm
 from marine_gnc.estimation.kalman import wave_model
-from marine_gnc.kinematics import ssa
+from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.kinematics import remove_lever_arm
 from marine_gnc.validation import finite_array, finite_scalar, vec3
 
@@ -272,28 +272,26 @@ class PassiveObserver(PositionWatch):
 
     def _discrete(self, dt: float, inject: tuple[bool, bool]) -> tuple[np.ndarray, np.ndarray]:
         """Phi_0 and Gamma_0 = [Gamma_tau, Gamma_y] for step dt and injection mask (cached)."""
-        key = (round(dt * 1e9), inject)
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            return hit
-        K = self._K.copy()
+        def make():
+            K, A = self._injected(self._K.copy(), inject)
+            G = np.hstack((self._B, K))
+            n, m = NX, G.shape[1]
+            Z = np.zeros((n + m, n + m))
+            Z[:n, :n] = A
+            Z[:n, n:] = G
+            E = expm(Z * dt)
+            return E[:n, :n], E[:n, n:]
+        return cached(self._cache, (round(dt * 1e9), inject), make)
+
+    def _injected(self, K: np.ndarray, inject: tuple[bool, bool]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """K with the columns of the measurements not injected zeroed (in place: position,
+        heading), and A - K C."""
         if not inject[0]:
             K[:, 0:2] = 0.0
         if not inject[1]:
             K[:, 2] = 0.0
-        A = self._A_open - K @ self._C
-        G = np.hstack((self._B, K))
-        n, m = NX, G.shape[1]
-        Z = np.zeros((n + m, n + m))
-        Z[:n, :n] = A
-        Z[:n, n:] = G
-        E = expm(Z * dt)
-        hit = (E[:n, :n], E[:n, n:])
-        self._cache[key] = hit
-        if len(self._cache) > 32:
-            self._cache.popitem(last=False)
-        return hit
+        return K, self._A_open - K @ self._C
 
     def _discrete_general(self, dt: float, inject: tuple[bool, bool],
                           psi: float) -> tuple[np.ndarray, np.ndarray]:
@@ -303,27 +301,15 @@ class PassiveObserver(PositionWatch):
         M^-1 R^T K_4 R (R = R(psi)); the diagonal injection mask commutes with R because it is
         the same North and East. One scaled exponential per (dt, mask, psi), LRU-cached.
         """
-        key = ('general', round(dt * 1e9), inject, psi)
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            return hit
-        c, s = math.cos(psi), math.sin(psi)
-        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        g = self.gains
-        K = self._K.copy()
-        K[BIAS, :] = R.T @ g['K3'] @ R
-        K[NU, :] = self._Minv @ (R.T @ g['K4'] @ R)
-        if not inject[0]:
-            K[:, 0:2] = 0.0
-        if not inject[1]:
-            K[:, 2] = 0.0
-        A = self._A_open - K @ self._C
-        hit = scaled_expm(A, np.hstack((self._B, K)), dt, self._tx, self._tu)
-        self._cache[key] = hit
-        if len(self._cache) > 32:
-            self._cache.popitem(last=False)
-        return hit
+        def make():
+            R = Rz(psi)
+            g = self.gains
+            K = self._K.copy()
+            K[BIAS, :] = R.T @ g['K3'] @ R
+            K[NU, :] = self._Minv @ (R.T @ g['K4'] @ R)
+            K, A = self._injected(K, inject)
+            return scaled_expm(A, np.hstack((self._B, K)), dt, self._tx, self._tu)
+        return cached(self._cache, ('general', round(dt * 1e9), inject, psi), make)
 
     @property
     def error_dynamics(self) -> np.ndarray:

@@ -114,6 +114,21 @@ def decode(node: str, wave: int, pairs: Iterable[tuple[str, str]]) -> Report:
     return rep
 
 
+def _reach(reps: dict[str, Report], topics: set[str], take: str, give: str) -> set[str]:
+    """The nodes reached from ``topics``: a node whose ``take`` topics (``recv`` going
+    downstream, ``sent`` going upstream) meet the topics reached so far is reached, and its
+    ``give`` topics are reached with it."""
+    found: set[str] = set()
+    while True:
+        new = {n for n, r in reps.items()
+               if n not in found and topics & set(getattr(r, take))}
+        if not new:
+            return found
+        found |= new
+        for n in new:
+            topics |= set(getattr(reps[n], give))
+
+
 class LockstepMonitor:
     """The simulator's view of the loop's progress (see the module docstring).
 
@@ -219,25 +234,9 @@ class LockstepMonitor:
         """The nodes of the loop: on a path from a topic the simulator sends to one of its
         command topics (gone nodes by their last report)."""
         reps = self._reports() if reps is None else reps
-        fwd: set[str] = set()
-        topics = set(sim_sent)
-        while True:
-            new = {n for n, r in reps.items() if n not in fwd and topics & set(r.recv)}
-            if not new:
-                break
-            fwd |= new
-            for n in new:
-                topics |= set(reps[n].sent)
-        back: set[str] = set()
-        topics = set(self.command_topics)
-        while True:
-            new = {n for n, r in reps.items() if n not in back and topics & set(r.sent)}
-            if not new:
-                break
-            back |= new
-            for n in new:
-                topics |= set(reps[n].recv)
-        return fwd & back
+        downstream = _reach(reps, set(sim_sent), 'recv', 'sent')
+        upstream = _reach(reps, set(self.command_topics), 'sent', 'recv')
+        return downstream & upstream
 
     def _sent(self, reps: dict[str, Report], sim_sent: dict[str, int]) -> dict[str, set]:
         """Topic -> the newest stamps its producers sent (NONE left out)."""

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from collections import Counter
 import math
+from operator import attrgetter
 import os
 import signal
-import struct
 import sys
 import threading
 from typing import Any, Callable
@@ -21,7 +21,7 @@ from typing import Any, Callable
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Quaternion, WrenchStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -39,6 +39,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import UInt64
 
+from marine_gnc.bags import header_stamp_ns
 from marine_gnc.config import ConfigError
 # The conversions are pure (marine_gnc.frames); re-exported here for the node shells.
 from marine_gnc.frames import (  # noqa: F401
@@ -137,13 +138,6 @@ def _stamp_reader(msg_type) -> Callable[[Any], int] | None:
     return None
 
 
-def _raw_stamp(data: bytes) -> int:
-    """Header stamp (ns) from the CDR bytes of a message that starts with a header."""
-    order = '<' if data[1] == 1 else '>'
-    sec, nsec = struct.unpack_from(order + 'iI', data, 4)
-    return sec * 1_000_000_000 + nsec
-
-
 # --------------------------------------------------------------------------- input bounds
 #: Largest serialized input any subscription takes (bytes); refused before deserialization.
 MAX_MESSAGE_BYTES = 1 << 20
@@ -167,6 +161,7 @@ SEQUENCE_BOUNDS = {
     ('diagnostic_msgs/DiagnosticArray', 'status'): 1000,
     ('diagnostic_msgs/DiagnosticStatus', 'values'): 1000,
 }
+#: msg_type -> its bound check (:func:`bound_check`)
 _CHECKS: dict = {}
 
 
@@ -194,23 +189,32 @@ def _field_checks(msg_type, prefix: tuple = (), depth: int = 0) -> list:
     return out
 
 
+def bound_check(msg_type) -> Callable[[Any], str | None] | None:
+    """Function msg -> reason to refuse a deserialized input that exceeds a bound (a
+    sequence longer than its :data:`SEQUENCE_BOUNDS` / :data:`MAX_SEQUENCE`, a string longer
+    than :data:`MAX_STRING`) or None; None for a type without string or sequence fields.
+    Built once per type (a subscription takes it when it is created)."""
+    if msg_type in _CHECKS:
+        return _CHECKS[msg_type]
+    tname = _type_name(msg_type)
+    fields = [(attrgetter(label), bound, 'elements' if kind == 'sequence' else 'characters',
+               label) for _, kind, bound, label in _field_checks(msg_type)]
+
+    def check(msg: Any) -> str | None:
+        for get, bound, unit, label in fields:
+            n = len(get(msg))
+            if n > bound:
+                return f'{label} has {n} {unit}, above the bound {bound} of {tname}'
+        return None
+    _CHECKS[msg_type] = check if fields else None
+    return _CHECKS[msg_type]
+
+
 def input_bound_reason(msg: Any, msg_type) -> str | None:
-    """Reason to refuse a deserialized input that exceeds a bound (a sequence longer than
-    its :data:`SEQUENCE_BOUNDS` / :data:`MAX_SEQUENCE`, a string longer than
-    :data:`MAX_STRING`), else None."""
-    checks = _CHECKS.get(msg_type)
-    if checks is None:
-        checks = _CHECKS[msg_type] = _field_checks(msg_type)
-    for path, kind, bound, label in checks:
-        v = msg
-        for a in path:
-            v = getattr(v, a)
-        n = len(v)
-        if n > bound:
-            unit = 'elements' if kind == 'sequence' else 'characters'
-            return (f'{label} has {n} {unit}, above the bound {bound} of '
-                    f'{_type_name(msg_type)}')
-    return None
+    """Reason to refuse a deserialized input that exceeds a bound (:func:`bound_check`),
+    else None."""
+    check = bound_check(msg_type)
+    return check(msg) if check is not None else None
 
 
 def byte_bound(msg_type) -> int:
@@ -229,7 +233,7 @@ class _NotingPublisher(Publisher):
     def note_sent(self, msg) -> None:
         """Record ``msg`` as sent (also called for an intra-process delivery)."""
         sent, topic, read = self._gnc_note
-        sent[topic] = _raw_stamp(msg) if isinstance(msg, bytes) else read(msg)
+        sent[topic] = header_stamp_ns(msg) if isinstance(msg, bytes) else read(msg)
 
 
 # --------------------------------------------------------------------------- time
@@ -276,6 +280,19 @@ def make_pose(eta: np.ndarray, stamp: Time, frame_id: str = MAP_NED) -> PoseStam
     m.pose.position.y = float(eta[1])
     m.pose.orientation = quat_msg(0.0, 0.0, float(eta[2]))
     return m
+
+
+def make_path(route, frame_id: str = MAP_NED) -> Path:
+    """nav_msgs/Path of a route of (North, East) waypoints (m, unstamped, heading 0)."""
+    msg = Path()
+    msg.header.frame_id = frame_id
+    for north, east in route:
+        ps = PoseStamped()
+        ps.header.frame_id = frame_id
+        ps.pose.position.x, ps.pose.position.y = float(north), float(east)
+        ps.pose.orientation.w = 1.0
+        msg.poses.append(ps)
+    return msg
 
 
 def make_wrench(tau: np.ndarray, stamp: Time, frame_id: str = BASE_FRD) -> WrenchStamped:
@@ -386,13 +403,13 @@ class GncNode(Node):
         self._sent: dict[str, int] = {}     # stamped topic -> newest stamp sent (ns)
         self._stamped_subs: list = []
         self._stamped_pubs: list = []
+        self.refused: Counter = Counter()   # topic -> inputs refused (also /clock's)
         super().__init__(node_name, **kwargs)
         self._validators: dict[str, Validator] = {}
         #: list parameters by name: their declared type (an empty list of any type is taken)
         self._list_types: dict[str, Parameter.Type] = {}
         self._datum = False
         self._ready = False
-        self.refused: Counter = Counter()
         self._stamps = StampGuard()     # the loops' stamp rule, for inputs the shell checks
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -446,28 +463,34 @@ class GncNode(Node):
                                                    raw=True, **kwargs)
 
             def on_raw(data: bytes) -> None:
-                recv[cell[0]] = _raw_stamp(data)
+                recv[cell[0]] = header_stamp_ns(data)
                 callback(data)
             sub = super().create_subscription(msg_type, topic, on_raw, qos_profile, raw=True,
                                               **kwargs)
             return self._track(sub, cell)
         limit = byte_bound(msg_type)
+        bounded = bound_check(msg_type)
+        refuse = self.refuse    # an input over its bound: counted and logged as any refusal
 
-        def on_msg(msg) -> None:
-            if read is not None:
-                recv[cell[0]] = read(msg)
-            reason = input_bound_reason(msg, msg_type)
+        def checked(msg) -> None:
+            reason = bounded(msg)
             if reason:
-                return self._refuse_input(topic, reason)
+                return refuse(topic, reason)
             callback(msg)
+        deliver = callback if bounded is None else checked
+        if read is None:
+            on_msg = deliver
+        else:
+            def on_msg(msg) -> None:
+                recv[cell[0]] = read(msg)
+                deliver(msg)
 
         def on_bytes(data: bytes) -> None:
             if len(data) > limit:
                 if read is not None and len(data) >= 12:
-                    recv[cell[0]] = _raw_stamp(data)
-                return self._refuse_input(
-                    topic, f'{len(data)} bytes, above the bound {limit} bytes of '
-                    f'{_type_name(msg_type)}')
+                    recv[cell[0]] = header_stamp_ns(data)
+                return refuse(topic, f'{len(data)} bytes, above the bound {limit} bytes of '
+                              f'{_type_name(msg_type)}')
             on_msg(deserialize_message(data, msg_type))
 
         sub = super().create_subscription(msg_type, topic, on_bytes, qos_profile, raw=True,
@@ -481,11 +504,6 @@ class GncNode(Node):
         self._recv.setdefault(sub.topic_name, NO_STAMP)
         self._stamped_subs.append(sub)
         return sub
-
-    def _refuse_input(self, topic: str, reason: str) -> None:
-        """An input over its bound: counted and logged as any refusal (``refuse``)."""
-        if hasattr(self, 'refused'):
-            self.refuse(topic, reason)
 
     def _on_lockstep_query(self, msg: UInt64) -> None:
         """Answer a lockstep wave: the newest stamps received and sent, and the publishers
@@ -512,9 +530,10 @@ class GncNode(Node):
         (``Loop.clear_time``, after the node's own reset)."""
         now = self.now_sec()
         self._stamps = StampGuard()
-        for name in ('_recv', '_sent'):      # the lockstep progress report's stamps
-            if hasattr(self, name):
-                setattr(self, name, {k: NO_STAMP for k in getattr(self, name)})
+        # the lockstep progress report's stamps, in place: the subscriptions' and the
+        # publishers' closures hold these dicts
+        for stamps in (self._recv, self._sent):
+            stamps.update(dict.fromkeys(stamps, NO_STAMP))
         loop = getattr(self, 'loop', None)
         reply = ''
         if jumped and hasattr(loop, 'time_jump'):
@@ -962,15 +981,57 @@ def help_text(prog: str, doc: str, specs: list | tuple, note: str = '') -> str:
     return '\n'.join(lines)
 
 
-def run(node_factory: Callable[[], Node], args: list[str] | None = None,
-        parameters: Callable[[dict], tuple[list, str]] | None = None,
-        doc: str = '', prog: str = '') -> int:
-    """Init rclpy, spin one node until SIGINT/SIGTERM, shut down cleanly; return exit code.
+def spin_plainly(nodes: list, executor) -> None:
+    """Add ``nodes`` to ``executor`` and spin it until a stop is requested."""
+    for node in nodes:
+        executor.add_node(node)
+    # spin_once with a timeout: the Python signal handler runs between calls
+    while running():
+        executor.spin_once(timeout_sec=0.1)
+
+
+def serve(node_factories: list, args: list[str] | None = None,
+          spin: Callable[[list, Any], None] = spin_plainly,
+          executor_factory: Callable[[], Any] = make_executor) -> int:
+    """Init rclpy, build the nodes, ``spin(nodes, executor)`` until SIGINT/SIGTERM and shut
+    down cleanly (executor, nodes in reverse order, rclpy); return the exit code.
 
     A configuration error (bad YAML, bad parameter, a params file that cannot be read) is
-    printed on one line with file and key and gives exit code 2. ``--help`` prints ``doc``'s
-    summary and the parameters ``parameters(overrides)`` gives ((specs, note); overrides:
-    the ``-p`` values, e.g. the vessel) and exits 0 without starting a node.
+    printed on one line with file and key and gives exit code 2.
+    """
+    nodes: list = []
+    executor = None
+    code = 0
+    try:
+        init_process(args)
+        for factory in node_factories:
+            nodes.append(build_node(factory))
+        executor = executor_factory()
+        spin(nodes, executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f'configuration error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        STOP.set()      # a node's own thread (a playback) ends too
+        if executor is not None:
+            executor.shutdown(timeout_sec=5.0)
+        for node in reversed(nodes):
+            node.destroy_node()
+        shutdown_quietly()
+    return code
+
+
+def run(node_factory: Callable[[], Node], args: list[str] | None = None,
+        parameters: Callable[[dict], tuple[list, str]] | None = None,
+        doc: str = '', prog: str = '',
+        spin: Callable[[list, Any], None] = spin_plainly) -> int:
+    """Run one node until SIGINT/SIGTERM (:func:`serve`); return the exit code.
+
+    ``--help`` prints ``doc``'s summary and the parameters ``parameters(overrides)`` gives
+    ((specs, note); overrides: the ``-p`` values, e.g. the vessel) and exits 0 without
+    starting a node.
     """
     argv = list(sys.argv if args is None else args)
     if wants_help(argv):
@@ -982,24 +1043,4 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None,
         print(help_text(prog or os.path.basename(argv[0]).removesuffix('.py'), doc, specs,
                         note))
         return 0
-    node = None
-    code = 0
-    try:
-        init_process(args)
-        node = build_node(node_factory)
-        executor = make_executor()
-        executor.add_node(node)
-        # spin_once with a timeout: the Python signal handler runs between calls
-        while running():
-            executor.spin_once(timeout_sec=0.1)
-        executor.shutdown(timeout_sec=1.0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        print(f'configuration error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        shutdown_quietly()
-    return code
+    return serve([node_factory], args, spin)

@@ -180,15 +180,7 @@ class Collector(Node):
 
     def publish_route(self, route: list) -> None:
         """A route on guidance/waypoints (poses in map_ned)."""
-        msg = PathMsg()
-        msg.header.frame_id = c.MAP_NED
-        for north, east in route:
-            ps = PoseStamped()
-            ps.header.frame_id = c.MAP_NED
-            ps.pose.position.x, ps.pose.position.y = float(north), float(east)
-            ps.pose.orientation.w = 1.0
-            msg.poses.append(ps)
-        self.pub_route.publish(msg)
+        self.pub_route.publish(c.make_path(route))
         self.get_logger().info(f'route of {len(route)} waypoints')
 
     def send_initial(self) -> None:
@@ -223,6 +215,7 @@ class Collector(Node):
         limit_ns = int(round(self.sc.duration * 1e9)) + 1000
 
         headerless = topic in HEADERLESS
+        ground_truth = topic == c.GT_ODOM
 
         def cb(data: bytes):
             # keyed by the header stamp read from the CDR bytes: no deserialization (a
@@ -232,7 +225,7 @@ class Collector(Node):
                 return          # past the end: the run is over
             self.counts[topic] += 1
             self.bag.write(topic, t_ns, data)
-            if topic == c.GT_ODOM:
+            if ground_truth:
                 # the stamp is all the timeline needs: the pose is read only for a progress
                 # line (deserializing every sample cost more than recording it)
                 self._last_gt = data

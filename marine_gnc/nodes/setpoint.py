@@ -20,7 +20,6 @@ import math
 import sys
 import time
 
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import rclpy
 from rclpy.node import Node
@@ -59,8 +58,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def route_path(points: list[str], frame: str) -> Path:
     """nav_msgs/Path of "a,b" strings; ValueError on a malformed or non-finite pair."""
-    msg = Path()
-    msg.header.frame_id = frame
+    pairs = []
     for i, txt in enumerate(points):
         try:
             a, b = (float(x) for x in txt.split(','))
@@ -68,12 +66,8 @@ def route_path(points: list[str], frame: str) -> Path:
             raise ValueError(f'waypoint {i} "{txt}" is not a pair a,b') from None
         if not c.finite(a, b):
             raise ValueError(f'waypoint {i} must be finite, got "{txt}"')
-        ps = PoseStamped()
-        ps.header.frame_id = frame
-        ps.pose.position.x, ps.pose.position.y = a, b
-        ps.pose.orientation.w = 1.0
-        msg.poses.append(ps)
-    return msg
+        pairs.append((a, b))
+    return c.make_path(pairs, frame)
 
 
 def build(args: argparse.Namespace):

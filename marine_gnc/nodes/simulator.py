@@ -51,19 +51,16 @@ moment, say), and ``wave_hs`` > 0 adds a wave-induced roll moment from a spectru
 
 from __future__ import annotations
 
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
 from std_msgs.msg import UInt64
 from std_srvs.srv import Trigger
 
-from marine_gnc.config import ConfigError
 from marine_gnc.frames import ned_to_fix
 from marine_gnc.loops.base import Refused
 from marine_gnc.loops.lockstep import decode, GONE, LockstepMonitor, QUIET, Verdict, WAIT
@@ -652,38 +649,16 @@ def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc simulator`` (``--help``: what it does and its
     parameters). Run as a program it ends the process itself after the clean shutdown
     (:func:`~marine_gnc.nodes.common.exit_now`: within 1 s of SIGINT)."""
-    argv = list(sys.argv if args is None else args)
-    if c.wants_help(argv):
-        try:
-            specs, note = parameters(c.ros_overrides(argv))
-        except ValueError as exc:
-            print(f'configuration error: {exc}', file=sys.stderr)
-            return 2
-        print(c.help_text('simulator', __doc__, specs, note))
-        return 0
-    node = executor = None
-    code = 0
-    try:
-        c.init_process(args)
-        node = c.build_node(Simulator)
-        executor = c.make_executor()
-        executor.add_node(node)
-        node.loop_forever(executor)     # returns when SIGINT/SIGTERM requests a stop
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        print(f'configuration error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        c.STOP.set()
-        if executor is not None:
-            executor.shutdown(timeout_sec=5.0)
-        if node is not None:
-            node.destroy_node()
-        c.shutdown_quietly()
+    code = c.run(Simulator, args, parameters, __doc__, 'simulator', spin=_step)
     if args is None:
         c.exit_now(code)
     return code
+
+
+def _step(nodes: list, executor) -> None:
+    """Spin the simulator through its stepping loop (returns when a stop is requested)."""
+    executor.add_node(nodes[0])
+    nodes[0].loop_forever(executor)
 
 
 if __name__ == '__main__':

@@ -32,12 +32,10 @@ from threading import get_ident
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.subscription import Subscription
 
-from marine_gnc.config import ConfigError
 from marine_gnc.nodes import common as c
 
 #: node name -> (module under marine_gnc.nodes, class): the nodes a stack can run
@@ -290,27 +288,8 @@ def main(args: list[str] | None = None) -> int:
     except ValueError as exc:
         print(exc, file=sys.stderr)
         return 2
-    nodes: list = []
-    executor = None
-    code = 0
-    try:
-        c.init_process(argv)
-        for name in names:
-            nodes.append(c.build_node(node_class(name)))
-        executor = IntraProcess(c.make_executor())
-        spin(nodes, executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        print(f'configuration error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        c.STOP.set()
-        if executor is not None:
-            executor.shutdown(timeout_sec=5.0)
-        for node in reversed(nodes):
-            node.destroy_node()
-        c.shutdown_quietly()
+    code = c.serve([node_class(name) for name in names], argv, spin,
+                   lambda: IntraProcess(c.make_executor()))
     if args is None:
         c.exit_now(code)    # within 1 s of SIGINT (the interpreter's teardown is 0.3-0.5 s)
     return code

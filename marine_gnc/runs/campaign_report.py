@@ -154,6 +154,28 @@ def _stats(values: list[float]) -> str:
                                            a.max()))
 
 
+def _panel_grid(n: int):
+    """A figure with ``n`` panels in two columns (one for a single panel): (fig, axes)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    ncol = 2 if n > 1 else 1
+    nrow = math.ceil(n / ncol)
+    return plt.subplots(nrow, ncol, figsize=(5.5 * ncol, 3.6 * nrow), squeeze=False)
+
+
+def _save_panels(fig, axes, n: int, title: str, path: Path) -> Path:
+    """Hide the panels after the first ``n``, title, save to ``path`` and close."""
+    import matplotlib.pyplot as plt
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_distributions(ran: list[dict], path: Path) -> Path | None:
     """Histograms of the main figures over the cases that ran (pass and fail stacked);
     None when no figure has a finite value."""
@@ -167,12 +189,7 @@ def plot_distributions(ran: list[dict], path: Path) -> Path | None:
             panels.append((key, label, ok, bad))
     if not panels:
         return None
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    ncol = 2 if len(panels) > 1 else 1
-    nrow = math.ceil(len(panels) / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(5.5 * ncol, 3.6 * nrow), squeeze=False)
+    fig, axes = _panel_grid(len(panels))
     for ax, (key, label, ok, bad) in zip(axes.flat, panels):
         data = [ok, bad]
         lo, hi = min(ok + bad), max(ok + bad)
@@ -185,13 +202,8 @@ def plot_distributions(ran: list[dict], path: Path) -> Path | None:
         ax.set_title(key, fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    for ax in list(axes.flat)[len(panels):]:
-        ax.set_visible(False)
-    fig.suptitle(f'Distributions over the {len(ran)} cases that ran')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_panels(fig, axes, len(panels),
+                        f'Distributions over the {len(ran)} cases that ran', path)
 
 
 def plot_pass_rates(rates: dict[str, list[dict]], path: Path) -> Path | None:
@@ -199,12 +211,7 @@ def plot_pass_rates(rates: dict[str, list[dict]], path: Path) -> Path | None:
     rates = {k: v for k, v in rates.items() if v}
     if not rates:
         return None
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    ncol = 2 if len(rates) > 1 else 1
-    nrow = math.ceil(len(rates) / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(5.5 * ncol, 3.6 * nrow), squeeze=False)
+    fig, axes = _panel_grid(len(rates))
     for ax, (key, groups) in zip(axes.flat, rates.items()):
         x = list(range(len(groups)))
         y = [0.0 if math.isnan(g['rate']) else 100.0 * g['rate'] for g in groups]
@@ -219,13 +226,8 @@ def plot_pass_rates(rates: dict[str, list[dict]], path: Path) -> Path | None:
         ax.set_ylabel('pass rate [%]')
         ax.set_title(key, fontsize=10)
         ax.grid(alpha=0.3, axis='y')
-    for ax in list(axes.flat)[len(rates):]:
-        ax.set_visible(False)
-    fig.suptitle('Pass rate per parameter value (passed/cases on the bars)')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_panels(fig, axes, len(rates),
+                        'Pass rate per parameter value (passed/cases on the bars)', path)
 
 
 def worst_cases(ran: list[dict], n: int = N_WORST, key: str = RANK_BY) -> list[dict]:

@@ -250,12 +250,10 @@ def craft_figures(bag_path: Path | str, sc: Scenario) -> dict:
     gt_a = np.array(gt) if gt else np.zeros((0, 4))
     route = sc.route or (routes[-1] if routes else None)
     if route is not None and legs:
-        seq = []
-        for _, k in legs:
-            if not seq or seq[-1] != k:
-                seq.append(k)
-        per_leg = {}
+        # the target changes (repeats dropped): their sequence and the times they began
         changes = [(t, k) for i, (t, k) in enumerate(legs) if i == 0 or legs[i - 1][1] != k]
+        seq = [k for _, k in changes]
+        per_leg = {}
         ends = [t for t, _ in changes[1:]] + [gt_a[-1, 0] if len(gt_a) else math.inf]
         for (t0, k), t1 in zip(changes, ends):
             if k <= 0 or k >= len(route):

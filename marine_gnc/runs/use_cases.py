@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from marine_gnc.config import ConfigError, config_dir, load_yaml, resolve
+from marine_gnc.config import ConfigError, config_dir, load_yaml
 
 #: section keys of a parameter file: every node, and one node in any namespace
 ALL_NODES = '/**'
@@ -254,7 +254,7 @@ def ros_arguments(namespace: str, remap: dict | None = None,
     out = []
     ns = namespace_prefix(namespace)
     if ns:
-        out += ['-r', f'__ns:={ns}', '-r', f'/clock:={ns}/clock']
+        out += ['-r', f'__ns:={ns}', '-r', f'/clock:={clock_topic(ns)}']
     for src, dst in (remap or {}).items():
         out += ['-r', f'{node}:{src}:={dst}' if node else f'{src}:={dst}']
     return out
@@ -381,7 +381,7 @@ def generate_launch_description(name: str):
         ns = namespace_prefix(values['namespace'])
         actions = []
         for node_name in uc.nodes:
-            remaps = [('/clock', ns + '/clock')] if ns else []
+            remaps = [('/clock', clock_topic(ns))] if ns else []
             remaps += list(uc.remap.get(node_name, {}).items())
             node = Node(package='marine_gnc', executable=node_name, name=node_name,
                         namespace=ns or '/', output='screen', remappings=remaps,
@@ -408,5 +408,5 @@ def resolve_scenario_params(name: str) -> tuple[UseCase, Path]:
 
 __all__ = ['USE_CASES', 'UseCase', 'LawArgument', 'Argument', 'read_params_file', 'merged',
            'file_params', 'launch_arguments', 'check_arguments', 'ros_arguments',
-           'clock_topic', 'namespace_prefix', 'generate_launch_description', 'resolve',
+           'clock_topic', 'namespace_prefix', 'generate_launch_description',
            'resolve_scenario_params']
