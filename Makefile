@@ -49,13 +49,22 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m flake8 --max-line-length 99 $(wildcard $(LINT_PATHS))
 
+# Two lanes: the in-process tests two at a time (pytest-xdist, one per core: they are
+# deterministic under any load), then the tests that run nodes as OS processes (marked
+# serial in test/conftest.py) one at a time, as their wall-clock figures assume.
 # pytest's exit code 5 ("no tests collected") is left as a failure: a suite that collects
 # nothing is broken, and CI must not pass on it.
+PYTEST_WORKERS ?= 2
 pytest: $(STAMP)
 	@if $(PY) -c 'import pytest_timeout' 2>/dev/null; then \
 		timeout_arg='--timeout=$(PYTEST_TIMEOUT)'; else timeout_arg=''; fi; \
-	echo "$(PY) -m pytest -q test $$timeout_arg $(PYTEST_ARGS)"; \
-	$(PY) -m pytest -q test $$timeout_arg $(PYTEST_ARGS)
+	if $(PY) -c 'import xdist' 2>/dev/null && [ '$(PYTEST_WORKERS)' -gt 1 ]; then \
+		lane="-n $(PYTEST_WORKERS)"; else lane=''; fi; \
+	echo "$(PY) -m pytest -q test -m 'not serial' $$lane $$timeout_arg $(PYTEST_ARGS)"; \
+	$(PY) -m pytest -q test -m 'not serial' $$lane $$timeout_arg $(PYTEST_ARGS) || status=$$?; \
+	echo "$(PY) -m pytest -q test -m serial $$timeout_arg $(PYTEST_ARGS)"; \
+	$(PY) -m pytest -q test -m serial $$timeout_arg $(PYTEST_ARGS) || status=$$?; \
+	exit $${status:-0}
 
 test: lint pytest
 

@@ -70,14 +70,15 @@ def _our_loop(seconds: float, dt: float, plant_only: bool) -> float:
                           a_max=[0.05, 0.05, math.radians(0.3)])
     law = make_law('pid', vessel)
     alloc = ThrustAllocator(vessel.layout)
-    setpoint = np.array([5.0, 5.0, math.radians(10.0)])
+    # the setpoint once, as the DP loop gets it (DPControlLoop: ReferenceModel3.update(dt=))
+    ref.set_setpoint(np.array([5.0, 5.0, math.radians(10.0)]))
     per = max(1, int(round(0.1 / dt)))
     n = int(round(seconds / dt))
     res = None
     t0 = time.process_time()
     for k in range(n):
         if not plant_only and k % per == 0:
-            eta_d, eta_d_dot, eta_d_ddot = ref.update(setpoint, 0.1)
+            eta_d, eta_d_dot, eta_d_ddot = ref.update(dt=0.1)
             tau = law.update(plant.eta, plant.nu, eta_d, eta_d_dot, eta_d_ddot, dt=0.1)
             res = alloc.allocate(tau, previous=res, dt=0.1)
             plant.thrust_cmd[:] = res.thrust

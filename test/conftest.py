@@ -68,10 +68,31 @@ SLOW_TESTS = (
 )
 
 
+#: Modules that run nodes as OS processes (or time wall-clock behaviour across processes):
+#: ``make test`` runs them one at a time after the rest, which runs two tests at a time
+#: (pytest-xdist; every in-process test is deterministic whatever the load, and each worker
+#: claims its own ROS_DOMAIN_ID above). A new module that starts nodes belongs here.
+SERIAL_MODULES = {
+    'test_allocation_node.py', 'test_analyze_player.py', 'test_autopilot_node.py',
+    'test_bad_input_processes.py', 'test_bag_recover.py', 'test_bags.py',
+    'test_bounded_inputs.py', 'test_closed_loop_dp.py', 'test_craft_simulator.py',
+    'test_dp_controller_node.py', 'test_dp_fl_body.py', 'test_dp_stack.py',
+    'test_first_hour.py', 'test_golden.py', 'test_kalman_node.py', 'test_lockstep_load.py',
+    'test_lockstep_repeatable.py', 'test_los_node.py', 'test_node_faults.py',
+    'test_package.py', 'test_passive_observer_node.py', 'test_rrd_node.py',
+    'test_setpoint_cli.py', 'test_simulator_node.py', 'test_simulator_restart.py',
+    'test_stack.py', 'test_time_jump_nodes.py', 'test_two_vessels.py', 'test_use_cases.py',
+    'test_visualization.py', 'test_dp_faults.py',
+}
+
+
 def pytest_collection_modifyitems(config, items):
-    """Mark the slow tests (``-m 'not slow'``: the fast inner loop of ``make check``)."""
+    """Mark the slow tests (``-m 'not slow'``: the fast inner loop of ``make check``) and the
+    serial ones (``-m serial``: nodes across processes)."""
     for item in items:
         path = item.nodeid.split('::')[0]
         name = '/'.join(path.split('/')[-1:]) + '::' + item.nodeid.split('::', 1)[-1]
         if Path(path).name in SLOW_MODULES or name.startswith(SLOW_TESTS):
             item.add_marker(pytest.mark.slow)
+        if Path(path).name in SERIAL_MODULES:
+            item.add_marker(pytest.mark.serial)

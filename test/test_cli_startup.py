@@ -182,15 +182,38 @@ def test_every_tool_refuses_a_bad_argument_on_one_line(exe):
     assert all(w in line for w in want), line
 
 
-@pytest.mark.xfail(strict=True, reason='marine_gnc/nodes/scenario.py and runs/campaign.py '
-                   '(other sessions): scenario starts the nodes before it checks a --set '
-                   'value (exit 3, the node exits 2); campaign prints argparse usage first')
-@pytest.mark.parametrize('exe,args', [
-    ('scenario', ['dp_demo', '--set', 'dp_controller.law=nonsense', '--duration', '1',
-                  '--no-bag', '--no-plot', '--quiet']),
-    ('campaign', ['dp_demo_seeds', '--workers', 'abc']),
+@pytest.mark.parametrize('exe,args,want', [
+    ('scenario', ['dp_demo', '--set', 'dp_controller.law=nonsense'],
+     ['dp_controller.law', "'nonsense'", 'pid', 'lqr']),
+    ('scenario', ['dp_demo', '--set', 'simulator.real_time_factor=-1'],
+     ['simulator.real_time_factor', '-1', '[0.01, ']),
+    ('scenario', ['dp_demo', '--set', 'dp_controller.lawx=lqr'], ["'lawx'", 'dp_controller']),
+    ('campaign', ['dp_demo_seeds', '--workers', 'abc'], ['--workers', "'abc'"]),
 ])
-def test_tools_refuse_a_bad_value_on_one_line_before_starting(exe, args, tmp_path):
-    proc = run([exe] + args + (['--output', str(tmp_path / 'o')] if exe == 'scenario' else []))
-    assert proc.returncode == 2
-    one_line(proc)
+def test_tools_refuse_a_bad_value_on_one_line_before_starting(exe, args, want, tmp_path):
+    """A --set value is checked against the node's specs before any node starts (an invalid
+    ROS_DOMAIN_ID: starting one would fail differently)."""
+    extra = ['--output', str(tmp_path / 'o'), '--duration', '1', '--no-bag', '--no-plot',
+             '--quiet'] if exe == 'scenario' else []
+    proc = run([exe] + args + extra, env={'ROS_DOMAIN_ID': '9999'})
+    assert proc.returncode == 2, proc.stdout[-1000:] + proc.stderr[-1000:]
+    line = one_line(proc)
+    assert all(w in line for w in want), line
+    assert not (tmp_path / 'o').exists()
+
+
+def test_every_scenario_passes_its_own_parameter_check():
+    """The --set check refuses nothing a scenario file itself gives its nodes."""
+    from marine_gnc.nodes.stack import check_parameters, NODES
+    from marine_gnc.runs.scenario import load_scenario
+    checked = 0
+    for path in sorted((REPO / 'config' / 'scenarios').glob('*.yaml')):
+        if 'nodes:' not in path.read_text(encoding='utf-8'):
+            continue        # an in-process route scenario (no nodes)
+        sc = load_scenario(path.stem)
+        for node, values in sc.nodes.items():
+            if node in NODES:
+                assert check_parameters(node, {'vessel': sc.vessel, **values},
+                                        dict(values)) is None, (path.name, node)
+                checked += 1
+    assert checked >= 20

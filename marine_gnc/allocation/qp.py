@@ -44,6 +44,8 @@ class QP:
     b_in: np.ndarray
     lb: np.ndarray
     ub: np.ndarray
+    #: [A_eq; A_in] when the caller built it so (rows A_eq then A_in): saves the stacking
+    A_stack: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -64,9 +66,10 @@ def solve_daqp(qp: QP, tol: float = 1e-10) -> np.ndarray:
     import daqp
     nb = qp.lb.size
     m_eq, m_in = qp.b_eq.size, qp.b_in.size
-    A = np.vstack((qp.A_eq, qp.A_in))
+    A = np.vstack((qp.A_eq, qp.A_in)) if qp.A_stack is None else qp.A_stack
     bu = np.concatenate((qp.ub, qp.b_eq, qp.b_in))
     bl = np.concatenate((qp.lb, qp.b_eq, np.full(m_in, -_DAQP_INF)))
+    # a new sense array each call: daqp marks its active set in it (a warm start if reused)
     sense = np.zeros(nb + m_eq + m_in, dtype=np.int32)
     sense[nb:nb + m_eq] = 5
     x, _, flag, _ = daqp.solve(np.diag(qp.h), np.zeros(qp.n), A, bu, bl, sense,

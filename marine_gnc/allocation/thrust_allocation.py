@@ -70,7 +70,10 @@ from marine_gnc.models.thrusters import ThrusterLayout
 # per QP solve daqp 17 µs, quadprog 24-28 µs, scipy SLSQP 690-1100 µs (and SLSQP failed on
 # 15 of the 200); whole allocate() call 81-93 / 85-131 / 790-1200 µs. daqp is the fastest,
 # agrees with quadprog to 1e-12 and takes simple bounds natively, so it is the default;
-# quadprog is the fallback.
+# quadprog is the fallback. The set-up around the solve (issue 17: the stacked constraint
+# matrix filled in place, the residual and shaft speeds in floats, the same floats as
+# before) took the whole call on the dp_demo sequence of 3000 allocations from 117-119 us
+# to 77-85 us (min of 12 interleaved passes, 2 cores; the solve is about 17 us of it).
 DEFAULT_SOLVER = 'daqp'
 
 #: Weighted residual (scaled units, 1 = capability) below which tau counts as achieved.
@@ -198,6 +201,11 @@ class _Structure:
     # the rows in whitened variables (divided by sqrt_h), built once: they do not change
     A_eq_w: np.ndarray | None = None
     poly_A_w: np.ndarray | None = None
+    # [A_eq_w; poly_A_w]: the constant top of the solver's stacked constraint matrix
+    A_top: np.ndarray | None = None
+    lb0: np.ndarray | None = None       # -1 and 1 on the thrust columns (read-only)
+    ub0: np.ndarray | None = None
+    ones: np.ndarray | None = None      # the whitened Hessian's diagonal (read-only)
 
 
 class ThrustAllocator:
@@ -268,10 +276,13 @@ class ThrustAllocator:
         self._cache: dict = {}
         self._cap_cache: dict = {}
         self.tau_scale = np.ones(3)
+        self._dw, self._ts = tuple(self.dof_weights.tolist()), (1.0, 1.0, 1.0)
+        self._k_thrust = [t.k_thrust for t in layout.thrusters]
         cap = self.capability()[1]
         # Residuals are measured as fractions of the pure capability; an unactuated DOF keeps 1.
         self.tau_scale = np.where(cap > 1e-9, cap, 1.0)
         self._cache.clear()     # structures built above used the provisional scale
+        self._ts = tuple(self.tau_scale.tolist())
 
     # ----------------------------------------------------------------- input checks
     def failed_mask(self, failed=None) -> np.ndarray:
@@ -303,7 +314,7 @@ class ThrustAllocator:
         t = np.asarray(tau, dtype=float)
         if t.shape != (3,):
             raise ValueError(f'tau must be [X, Y, N] (3 values), got shape {t.shape}')
-        if not np.all(np.isfinite(t)):
+        if not np.isfinite(t).all():
             raise ValueError(f'tau must be finite, got {t}')
         return t
 
@@ -316,7 +327,7 @@ class ThrustAllocator:
             raise ValueError('previous must have per-actuator thrust and angle arrays') from None
         if T.shape != (self.n,) or a.shape != (self.n,):
             raise ValueError(f'previous thrust and angle must have {self.n} entries')
-        if not (np.all(np.isfinite(T)) and np.all(np.isfinite(a))):
+        if not (np.isfinite(T).all() and np.isfinite(a).all()):
             raise ValueError('previous thrust and angle must be finite')
         T = np.clip(T, self._min_thrust, self.max_thrust)
         # Azimuths radially into the inscribed polygon (angle, and so the sector, kept): the
@@ -360,6 +371,10 @@ class ThrustAllocator:
         poly_b = np.full(poly_A.shape[0], self._poly_c)
         st = _Structure(cols, Bn, h, np.sqrt(h), A_eq, poly_A, poly_b, fixed, azi)
         st.A_eq_w, st.poly_A_w = st.A_eq / st.sqrt_h, st.poly_A / st.sqrt_h
+        st.A_top = np.vstack((st.A_eq_w, st.poly_A_w))
+        st.lb0, st.ub0, st.ones = -np.ones(m), np.ones(m), np.ones(m + 3)
+        for a in (st.lb0, st.ub0, st.ones):
+            a.setflags(write=False)
         self._cache[key] = st
         return st
 
@@ -381,10 +396,9 @@ class ThrustAllocator:
         st = self._structure(mask)
         m = st.cols.size
         prev = None
-        lb = -np.ones(m)
-        ub = np.ones(m)
-        rows = [st.poly_A_w]
-        rhs = [st.poly_b]
+        lb = st.lb0.copy()
+        ub = st.ub0.copy()
+        extra: list = []        # rate and slew rows: (jx, jy, cx, cy, rhs), scaled
         if previous is not None:
             if dt is None or not (math.isfinite(dt) and dt > 0):
                 raise ValueError(f'dt must be a positive number with previous, got {dt}')
@@ -395,53 +409,53 @@ class ThrustAllocator:
                 lb[j] = max(-1.0, (T[i] - d) / t.max_thrust)
                 ub[j] = min(1.0, (T[i] + d) / t.max_thrust)
             for i, jx, jy in st.azi:
-                t = self.layout.thrusters[i]
-                r, s_rows = self._azimuth_rows(t, T[i], a[i], dt, jx, jy, m + 3, lb, ub)
-                rows.append(r / st.sqrt_h)
-                rhs.append(s_rows)
+                self._azimuth_rows(self.layout.thrusters[i], T[i], a[i], dt, jx, jy, lb, ub,
+                                   extra)
         # Whitened variables y = sqrt(h) x give the solvers an identity Hessian: with h
         # spanning 1..1e8 (thrust vs slack), quadprog returned suboptimal points otherwise.
+        # The stacked [A_eq; A_in] is filled in place (the solver takes it as it is): the
+        # constant rows are copied, each rate/slew row has its two entries divided by
+        # sqrt(h), as the former row-by-row stacking did (the same floats).
         w = st.sqrt_h
-        A_in = np.vstack(rows) if len(rows) > 1 else rows[0]
-        b_in = np.concatenate(rhs)
-        problem = qpmod.QP(np.ones(w.size), st.A_eq_w, tau / self.tau_scale, A_in, b_in,
-                           lb * w[:m], ub * w[:m])
+        k0 = st.A_top.shape[0]
+        A = np.zeros((k0 + len(extra), m + 3))
+        A[:k0] = st.A_top
+        b_in = np.empty(k0 - 3 + len(extra))
+        b_in[:k0 - 3] = st.poly_b
+        wl = w.tolist()
+        for k, (jx, jy, cx, cy, b) in enumerate(extra):
+            A[k0 + k, jx] = cx / wl[jx]
+            A[k0 + k, jy] = cy / wl[jy]
+            b_in[k0 - 3 + k] = b
+        problem = qpmod.QP(st.ones, st.A_eq_w, tau / self.tau_scale, A[3:], b_in,
+                           lb * w[:m], ub * w[:m], A_stack=A)
         return problem, st, mask, prev
 
     def _azimuth_rows(self, t, T_p: float, a_p: float, dt: float, jx: int, jy: int,
-                      nvar: int, lb: np.ndarray, ub: np.ndarray):
-        """Slew-sector and thrust-rate rows (scaled) of one azimuth; may tighten lb/ub."""
+                      lb: np.ndarray, ub: np.ndarray, out: list) -> None:
+        """Slew-sector and thrust-rate rows (scaled) of one azimuth, appended to ``out`` as
+        (jx, jy, cx, cy, rhs): cx x_jx + cy x_jy <= rhs; may tighten lb/ub instead."""
         delta = t.max_angle_rate * dt
         d = t.rate_limit * dt / t.max_thrust
         Tn = T_p / t.max_thrust
         ca, sa = math.cos(a_p), math.sin(a_p)
-        out, rhs = [], []
-
-        def row(cx, cy, b):
-            out.append((cx, cy))
-            rhs.append(b)
-
         radial = delta < 0.5 * math.pi and Tn - d <= (Tn + d) * math.cos(delta)
         if delta < 0.5 * math.pi:
             lo, hi = a_p - delta, a_p + delta
-            row(math.sin(lo), -math.cos(lo), 0.0)     # left of the lower ray
-            row(-math.sin(hi), math.cos(hi), 0.0)     # right of the upper ray
+            out.append((jx, jy, math.sin(lo), -math.cos(lo), 0.0))     # left of the lower ray
+            out.append((jx, jy, -math.sin(hi), math.cos(hi), 0.0))     # right of the upper ray
         elif delta < math.pi:
-            row(-ca, -sa, 0.0)                        # d_p . f >= 0
+            out.append((jx, jy, -ca, -sa, 0.0))                        # d_p . f >= 0
         if radial:
-            row(ca, sa, (Tn + d) * math.cos(delta))
+            out.append((jx, jy, ca, sa, (Tn + d) * math.cos(delta)))
             if Tn - d > 0.0:
-                row(-ca, -sa, -(Tn - d))
+                out.append((jx, jy, -ca, -sa, -(Tn - d)))
         else:
             # Box on (Fx, Fy): |dF| <= d bounds the magnitude rate by rate_limit.
             e = d / math.sqrt(2.0)
             fx, fy = Tn * ca, Tn * sa
             lb[jx], ub[jx] = max(-1.0, fx - e), min(1.0, fx + e)
             lb[jy], ub[jy] = max(-1.0, fy - e), min(1.0, fy + e)
-        rows = np.zeros((len(out), nvar))
-        if out:
-            rows[:, [jx, jy]] = out
-        return rows, np.array(rhs)
 
     # ----------------------------------------------------------------- methods
     def allocate(self, tau, previous=None, dt: float | None = None,
@@ -580,20 +594,30 @@ class ThrustAllocator:
                 f[self._cols_of[i]] *= k
                 thrust[i] *= k
         thrust[mask] = 0.0
-        speed = np.array([t.shaft_speed(T)
-                          for t, T in zip(self.layout.thrusters, thrust.tolist())])
+        # Thruster.shaft_speed with its k computed once
+        speed = np.array([math.copysign(math.sqrt(abs(T) / k), T)
+                          for k, T in zip(self._k_thrust, thrust.tolist())])
         achieved = self.B @ f
         res = achieved - tau
-        rn = float(np.sqrt(np.sum(self.dof_weights * (res / self.tau_scale) ** 2)))
+        rn = self.weighted_residual(res)
         return AllocationResult(f_ext=f, thrust=thrust, angle=angle, shaft_speed=speed,
                                 tau_requested=tau, tau_achieved=achieved, residual=res,
                                 residual_norm=rn, feasible=rn <= FEASIBLE_TOL, failed=mask,
                                 method=method, solver=solver)
 
     def weighted_residual(self, residual) -> float:
-        """Residual norm in the QP's weighting (see :attr:`AllocationResult.residual_norm`)."""
+        """Residual norm in the QP's weighting (see :attr:`AllocationResult.residual_norm`).
+
+        In floats: the same operations in the same order as the array form
+        sqrt(sum(w (r / s)**2)) (a 3-element sum adds left to right), at a fifth of the
+        cost of five numpy calls on 3-vectors.
+        """
         r = np.asarray(residual, dtype=float)
-        return float(np.sqrt(np.sum(self.dof_weights * (r / self.tau_scale) ** 2)))
+        if r.shape != (3,):
+            raise ValueError(f'residual must be [X, Y, N], got shape {r.shape}')
+        (r0, r1, r2), (w0, w1, w2), (s0, s1, s2) = r.tolist(), self._dw, self._ts
+        q0, q1, q2 = r0 / s0, r1 / s1, r2 / s2       # squared as numpy does, q * q
+        return math.sqrt(w0 * (q0 * q0) + w1 * (q1 * q1) + w2 * (q2 * q2))
 
     def capability(self, failed=None, pure: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Smallest and largest achievable tau per DOF (magnitude limits only), by LP.

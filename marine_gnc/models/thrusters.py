@@ -99,6 +99,13 @@ class ThrusterLayout:
                 B[:, j] = (0.0, 1.0, t.x)
         # Built once (the layout does not change); the property hands out copies.
         self._B_ext = B
+        # thrust_angle's columns: (actuator, Fx column, Fy column, zero-thrust threshold) of
+        # each azimuth, (actuator, column) of each tunnel or main thruster
+        col = {c: j for j, c in enumerate(self.columns)}
+        self._azimuth_cols = [(i, col[(i, 'x')], col[(i, 'y')], 1e-6 * t.max_thrust)
+                              for i, t in enumerate(self.thrusters) if t.kind == 'azimuth']
+        self._single_cols = [(i, col[(i, 'y' if t.kind == 'tunnel' else 'x')])
+                             for i, t in enumerate(self.thrusters) if t.kind != 'azimuth']
         self._B_ext.setflags(write=False)
 
     @property
@@ -140,22 +147,15 @@ class ThrusterLayout:
         """
         thrust = np.zeros(self.n)
         angle = np.zeros(self.n) if previous_angle is None else np.array(previous_angle, float)
-        fx = {}
-        fy = {}
-        for j, (i, axis) in enumerate(self.columns):
-            (fx if axis == 'x' else fy)[i] = f[j]
-        for i, t in enumerate(self.thrusters):
-            if t.kind == 'azimuth':
-                a, b = fx.get(i, 0.0), fy.get(i, 0.0)
-                thrust[i] = math.hypot(a, b)
-                if thrust[i] > 1e-6 * t.max_thrust:
-                    angle[i] = math.atan2(b, a)
-            elif t.kind == 'tunnel':
-                thrust[i] = fy[i]
-                angle[i] = 0.0
-            else:
-                thrust[i] = fx[i]
-                angle[i] = 0.0
+        fl = np.asarray(f, dtype=float).tolist()
+        for i, jx, jy, tiny in self._azimuth_cols:
+            a, b = fl[jx], fl[jy]
+            T = thrust[i] = math.hypot(a, b)
+            if T > tiny:
+                angle[i] = math.atan2(b, a)
+        for i, j in self._single_cols:
+            thrust[i] = fl[j]
+            angle[i] = 0.0
         return thrust, angle
 
     def tau(self, thrust: np.ndarray, angle: np.ndarray) -> np.ndarray:

@@ -272,10 +272,15 @@ class BagPlayer(c.GncNode):
         return super().destroy_node()
 
 
+def parameters(over: dict) -> tuple[list, str]:
+    """The node's parameters for ``--help`` (the same for any ``-p`` value)."""
+    return list(SPECS), ''
+
+
 def main(args=None) -> int:
     """Entry point of ``bag_player``."""
     return c.run(lambda: BagPlayer(on_done=c.STOP.set, require_bag=True), args,
-                 lambda over: (list(SPECS), ''), __doc__, 'bag_player')
+                 parameters, __doc__, 'bag_player')
 
 
 if __name__ == '__main__':

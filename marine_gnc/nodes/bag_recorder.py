@@ -202,9 +202,14 @@ class BagRecorder(c.GncNode):
         return super().destroy_node()
 
 
+def parameters(over: dict) -> tuple[list, str]:
+    """The node's parameters for ``--help`` (the same for any ``-p`` value)."""
+    return list(SPECS), ''
+
+
 def main(args=None) -> int:
     """Entry point of ``bag_recorder``."""
-    return c.run(lambda: BagRecorder(), args, lambda over: (list(SPECS), ''), __doc__,
+    return c.run(lambda: BagRecorder(), args, parameters, __doc__,
                  'bag_recorder')
 
 

@@ -482,8 +482,12 @@ class GncNode(Node):
             on_msg = deliver
         else:
             def on_msg(msg) -> None:
-                recv[cell[0]] = read(msg)
+                stamp = read(msg)
+                recv[cell[0]] = stamp
                 deliver(msg)
+                # a /clock message that went back restarted the time line in its own callback
+                # (_restart_time_line cleared recv): it is still the newest one received
+                recv[cell[0]] = stamp
 
         def on_bytes(data: bytes) -> None:
             if len(data) > limit:

@@ -49,11 +49,14 @@ class PassiveObserverNode(KalmanObserver):
         super().__init__('passive_observer', **kwargs)
 
 
+def parameters(over: dict) -> tuple[list, str]:
+    """The passive observer's parameters for ``--help``."""
+    return _parameters(over, PassiveObserverNode.ESTIMATOR)
+
+
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc passive_observer``."""
-    return c.run(lambda: PassiveObserverNode(), args,
-                 lambda over: _parameters(over, PassiveObserverNode.ESTIMATOR), __doc__,
-                 'passive_observer')
+    return c.run(lambda: PassiveObserverNode(), args, parameters, __doc__, 'passive_observer')
 
 
 if __name__ == '__main__':

@@ -27,7 +27,6 @@ in its own simulated time (:mod:`marine_gnc.runs.use_cases`).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -63,8 +62,8 @@ from marine_gnc.config import ConfigError
 from marine_gnc.loops.plant import datum_radians, is_craft_vessel
 from marine_gnc.models.craft import load_craft
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.nodes import common as c
-from marine_gnc.nodes.stack import IntraProcess
+from marine_gnc.nodes import cli, common as c
+from marine_gnc.nodes.stack import check_parameters, IntraProcess, NODES
 from marine_gnc.runs import use_cases
 from marine_gnc.runs.batch import add_run_arguments, prepare, report, run_in_process
 from marine_gnc.runs.scenario import (AUTOPILOT_SETPOINTS, craft_figures, judge_figures,
@@ -580,9 +579,20 @@ def _progress(node: Collector, wall: float) -> None:
     print(txt, flush=True)
 
 
+def check_sets(sc: Scenario, overrides: dict) -> None:
+    """ValueError for the first ``--set`` value a node would refuse at start-up (checked
+    against the node's parameter specs before any process starts)."""
+    for node, given in overrides.items():
+        if node in NODES:
+            values = {'vessel': sc.vessel, **sc.nodes.get(node, {}), **given}
+            reason = check_parameters(node, values, given)
+            if reason:
+                raise ValueError(f'--set {reason}')
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run marine_gnc scenario``."""
-    ap = argparse.ArgumentParser(prog='scenario', description=__doc__.split('\n\n')[0])
+    ap = cli.ArgumentParser(prog='scenario', description=__doc__.split('\n\n')[0])
     add_run_arguments(ap)
     ap.add_argument('--no-bag', action='store_true')
     ap.add_argument('--composed', action='store_true', default=None,
@@ -598,6 +608,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     try:
         sc, overrides, out = prepare(args)
+        check_sets(sc, overrides)
         use_cases.namespace_prefix(args.namespace)
         if args.in_process:
             code, _ = run_in_process(sc, out, overrides, quiet=args.quiet,

@@ -78,6 +78,33 @@ def node_class(name: str):
     return getattr(importlib.import_module(f'marine_gnc.nodes.{module}'), cls)
 
 
+def node_parameters(name: str, over: dict) -> tuple[list, str]:
+    """The parameters node ``name`` declares given the ``-p`` values ``over`` (its
+    ``--help``: specs, note); the vessel among ``over`` selects the vessel's specs."""
+    module, _ = NODES[name]
+    return importlib.import_module(f'marine_gnc.nodes.{module}').parameters(over)
+
+
+#: parameters every node has that no spec of this package lists (rclpy's own)
+ROS_PARAMETERS = ('use_sim_time',)
+
+
+def check_parameters(name: str, values: dict, given: dict) -> str | None:
+    """The reason node ``name`` would refuse one of ``given`` at start-up (an unknown name,
+    a value out of its range or choices), or None; ``values``: everything the node gets
+    (its vessel selects the specs)."""
+    specs = {s.name: s for s in node_parameters(name, values)[0]}
+    for key, value in given.items():
+        if key in ROS_PARAMETERS:
+            continue
+        if key not in specs:
+            return f'{name} has no parameter {key!r} (`{name} --help` lists them)'
+        reason = specs[key].check(value)
+        if reason:
+            return f'{name}.{key}: {reason}'
+    return None
+
+
 def _compatible(pub_qos, sub_qos) -> bool:
     """Would DDS match this publisher and subscription (reliability and durability)?"""
     if (sub_qos.reliability == ReliabilityPolicy.RELIABLE

@@ -213,9 +213,14 @@ class VisualizationNode(c.GncNode):
         return st.level, st.message, st.values
 
 
+def parameters(over: dict) -> tuple[list, str]:
+    """The node's parameters for ``--help`` (the same for any ``-p`` value)."""
+    return list(viz.PARAMS), ''
+
+
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc visualization``."""
-    return c.run(lambda: VisualizationNode(), args, lambda over: (list(viz.PARAMS), ''),
+    return c.run(lambda: VisualizationNode(), args, parameters,
                  __doc__, 'visualization')
 
 

@@ -26,6 +26,7 @@ import yaml
 from marine_gnc.config import ConfigError
 from marine_gnc.runs import analysis
 from marine_gnc.loops.datum import datum_radians
+from marine_gnc.nodes import cli
 from marine_gnc.runs.dp_stack import scenario_stack
 from marine_gnc.runs.scenario import load_scenario, plot, Scenario
 
@@ -170,7 +171,7 @@ def prepare(args: argparse.Namespace) -> tuple[Scenario, dict, Path]:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m marine_gnc.runs.batch NAME`` (no ROS needed)."""
-    ap = argparse.ArgumentParser(prog='batch', description=__doc__.split('\n\n')[0])
+    ap = cli.ArgumentParser(prog='batch', description=__doc__.split('\n\n')[0])
     add_run_arguments(ap)
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     try:

@@ -32,7 +32,6 @@ raised (recorded, the others go on).
 
 from __future__ import annotations
 
-import argparse
 import csv
 from dataclasses import dataclass, field
 import itertools
@@ -47,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from marine_gnc.config import ConfigError, load_yaml, resolve, Section
+from marine_gnc.nodes import cli
 from marine_gnc.runs.dp_stack import OBSERVERS
 from marine_gnc.runs.scenario import load_scenario
 
@@ -284,7 +284,7 @@ def write_csv(rows: list[dict], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run marine_gnc campaign``."""
-    ap = argparse.ArgumentParser(prog='campaign', description=__doc__.split('\n\n')[0])
+    ap = cli.ArgumentParser(prog='campaign', description=__doc__.split('\n\n')[0])
     ap.add_argument('file', help='campaign YAML (config/campaigns/<name> or a path)')
     ap.add_argument('--output', '-o', default=None, help='output directory (runs/<name>)')
     ap.add_argument('--workers', type=int, default=2, help='embedded LocalCluster processes')

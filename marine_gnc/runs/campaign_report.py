@@ -21,12 +21,13 @@ figures).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from pathlib import Path
 import sys
 from typing import Any, Iterable
+
+from marine_gnc.nodes import cli
 
 #: the figures plotted and summarised: (column, label)
 MAIN_FIGURES = (
@@ -386,7 +387,7 @@ def load_rows(out: Path) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     """Write the report of a campaign output directory again."""
-    ap = argparse.ArgumentParser(prog='campaign_report', description=__doc__.split('\n\n')[0])
+    ap = cli.ArgumentParser(prog='campaign_report', description=__doc__.split('\n\n')[0])
     ap.add_argument('output', help='campaign output directory (with cases.jsonl)')
     ap.add_argument('--name', default=None, help='title (the directory name by default)')
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
