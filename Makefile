@@ -49,9 +49,9 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m flake8 --max-line-length 99 $(wildcard $(LINT_PATHS))
 
-# Two lanes: the in-process tests two at a time (pytest-xdist, one per core: they are
-# deterministic under any load), then the tests that run nodes as OS processes (marked
-# serial in test/conftest.py) one at a time, as their wall-clock figures assume.
+# Two lanes: the in-process tests and the seeded lockstep runs two modules at a time
+# (pytest-xdist, one per core: their results do not depend on the load), then the tests whose
+# figures depend on wall-clock timing (marked serial in test/conftest.py) one at a time.
 # pytest's exit code 5 ("no tests collected") is left as a failure: a suite that collects
 # nothing is broken, and CI must not pass on it.
 PYTEST_WORKERS ?= 2
@@ -59,7 +59,7 @@ pytest: $(STAMP)
 	@if $(PY) -c 'import pytest_timeout' 2>/dev/null; then \
 		timeout_arg='--timeout=$(PYTEST_TIMEOUT)'; else timeout_arg=''; fi; \
 	if $(PY) -c 'import xdist' 2>/dev/null && [ '$(PYTEST_WORKERS)' -gt 1 ]; then \
-		lane="-n $(PYTEST_WORKERS)"; else lane=''; fi; \
+		lane="-n $(PYTEST_WORKERS) --dist loadscope"; else lane=''; fi; \
 	echo "$(PY) -m pytest -q test -m 'not serial' $$lane $$timeout_arg $(PYTEST_ARGS)"; \
 	$(PY) -m pytest -q test -m 'not serial' $$lane $$timeout_arg $(PYTEST_ARGS) || status=$$?; \
 	echo "$(PY) -m pytest -q test -m serial $$timeout_arg $(PYTEST_ARGS)"; \

@@ -68,21 +68,23 @@ SLOW_TESTS = (
 )
 
 
-#: Modules that run nodes as OS processes (or time wall-clock behaviour across processes):
-#: ``make test`` runs them one at a time after the rest, which runs two tests at a time
-#: (pytest-xdist; every in-process test is deterministic whatever the load, and each worker
-#: claims its own ROS_DOMAIN_ID above). A new module that starts nodes belongs here.
+#: Modules that run nodes as OS processes and depend on wall-clock timing (latency and flood
+#: figures, kill reports, pacing, nodes outside the lockstep such as los_guidance): ``make
+#: test`` runs them one at a time after the rest. The rest runs two modules at a time
+#: (pytest-xdist, ``--dist loadscope``): the in-process tests and the seeded lockstep runs
+#: across processes (closed_loop_dp, golden, lockstep_repeatable, stack), whose results do
+#: not depend on the load (issue 14: bitwise equal with both cores saturated); each worker
+#: claims its own ROS_DOMAIN_ID above. A new module that starts nodes outside lockstep, or
+#: times them, belongs here.
 SERIAL_MODULES = {
     'test_allocation_node.py', 'test_analyze_player.py', 'test_autopilot_node.py',
     'test_bad_input_processes.py', 'test_bag_recover.py', 'test_bags.py',
-    'test_bounded_inputs.py', 'test_closed_loop_dp.py', 'test_craft_simulator.py',
-    'test_dp_controller_node.py', 'test_dp_fl_body.py', 'test_dp_stack.py',
-    'test_first_hour.py', 'test_golden.py', 'test_kalman_node.py', 'test_lockstep_load.py',
-    'test_lockstep_repeatable.py', 'test_los_node.py', 'test_node_faults.py',
-    'test_package.py', 'test_passive_observer_node.py', 'test_rrd_node.py',
-    'test_setpoint_cli.py', 'test_simulator_node.py', 'test_simulator_restart.py',
-    'test_stack.py', 'test_time_jump_nodes.py', 'test_two_vessels.py', 'test_use_cases.py',
-    'test_visualization.py', 'test_dp_faults.py',
+    'test_bounded_inputs.py', 'test_craft_simulator.py', 'test_dp_controller_node.py',
+    'test_dp_fl_body.py', 'test_first_hour.py', 'test_kalman_node.py',
+    'test_lockstep_load.py', 'test_los_node.py', 'test_node_faults.py', 'test_package.py',
+    'test_passive_observer_node.py', 'test_rrd_node.py', 'test_setpoint_cli.py',
+    'test_simulator_node.py', 'test_simulator_restart.py', 'test_time_jump_nodes.py',
+    'test_two_vessels.py', 'test_use_cases.py', 'test_visualization.py',
 }
 
 

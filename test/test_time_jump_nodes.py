@@ -112,8 +112,13 @@ def test_backwards_clock_jump_restarts_the_time_line(harness):
     assert h.send(4.0) == r0 + 2, 'the stamp rule must hold again on the new time line'
 
 
-@pytest.mark.parametrize('harness', ['dp_controller', 'kalman_observer', 'rrd_controller'],
-                         indirect=True)
+#: every node with a ``~/reset`` service that takes stamped inputs (the simulator's resets
+#: the plant: it has no input stamp rule)
+RESET_NODES = ['autopilot', 'dp_controller', 'kalman_observer', 'passive_observer',
+               'rrd_controller']
+
+
+@pytest.mark.parametrize('harness', RESET_NODES, indirect=True)
 def test_reset_service_clears_the_stamp_history(harness):
     h = harness
     h.set_clock(60.0)
