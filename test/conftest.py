@@ -72,7 +72,8 @@ SLOW_TESTS = (
 #: figures, kill reports, pacing, nodes outside the lockstep such as los_guidance): ``make
 #: test`` runs them one at a time after the rest. The rest runs two modules at a time
 #: (pytest-xdist, ``--dist loadscope``): the in-process tests and the seeded lockstep runs
-#: across processes (closed_loop_dp, golden, lockstep_repeatable, stack), whose results do
+#: across processes (closed_loop_dp, golden, lockstep_repeatable, stack, two_vessels,
+#: simulator_restart), whose results do
 #: not depend on the load (issue 14: bitwise equal with both cores saturated); each worker
 #: claims its own ROS_DOMAIN_ID above. A new module that starts nodes outside lockstep, or
 #: times them, belongs here.
@@ -83,8 +84,8 @@ SERIAL_MODULES = {
     'test_dp_fl_body.py', 'test_first_hour.py', 'test_kalman_node.py',
     'test_lockstep_load.py', 'test_los_node.py', 'test_node_faults.py', 'test_package.py',
     'test_passive_observer_node.py', 'test_rrd_node.py', 'test_setpoint_cli.py',
-    'test_simulator_node.py', 'test_simulator_restart.py', 'test_time_jump_nodes.py',
-    'test_two_vessels.py', 'test_use_cases.py', 'test_visualization.py',
+    'test_simulator_node.py', 'test_time_jump_nodes.py', 'test_use_cases.py',
+    'test_visualization.py',
 }
 
 
