@@ -5,8 +5,10 @@ main branch *before* it (``python test/golden.py record``, commit named in
 ``test/data/golden/README.md``); ``test/test_golden.py`` runs the same loops on the current code
 and requires identical ground truth and identical commands (tolerance 0).
 
-Each run: every node in its own process, the simulator in lockstep with a long
-``lockstep_timeout`` (no wall-clock miss on a loaded machine), started paused; the probe
+Each run: every node in its own process, the simulator in lockstep without a
+``lockstep_timeout`` (it waits while the loop's nodes are alive: no wall-clock miss however
+loaded the machine is; the runs were recorded with a 5 s timeout and no miss), started
+paused; the probe
 waits until every node is on the graph, publishes the setpoint, then unpauses; it keeps every
 message stamped up to ``t_end`` of ``ground_truth/odom``, ``actuators/command`` and (DP)
 ``control/tau``. The DP pid run also keeps its bag (via the ``scenario`` runner) so the
@@ -31,8 +33,7 @@ DATA = HERE / 'data' / 'golden'
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-SIM = {'lockstep': True, 'paused': True, 'real_time_factor': 1000.0, 'seed': 7,
-       'lockstep_timeout': 5.0}
+SIM = {'lockstep': True, 'paused': True, 'real_time_factor': 1000.0, 'seed': 7}
 GT = {'state/odom': 'ground_truth/odom'}
 DP_SP = ('dp/setpoint', (5.0, 5.0, math.radians(10.0)))
 
@@ -223,8 +224,7 @@ def run_scenario(name: str, tmp: Path, keep_bag: Path | None = None) -> dict[str
     scenario, sets, duration = SCENARIOS[name]
     out = tmp / name
     args = [sys.executable, '-m', 'marine_gnc.nodes.scenario', scenario, '--output', str(out),
-            '--duration', str(duration), '--quiet', '--no-plot',
-            '--set', 'simulator.lockstep_timeout=5.0']
+            '--duration', str(duration), '--quiet', '--no-plot']
     for s in sets:
         args += ['--set', s]
     proc = subprocess.run(args, capture_output=True, text=True, timeout=900)

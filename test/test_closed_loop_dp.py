@@ -123,9 +123,7 @@ def test_lockstep_runs_are_repeatable(tmp_path):
     for k in range(2):
         out = tmp_path / f'run{k}'
         subprocess.run([sys.executable, '-m', 'marine_gnc.nodes.scenario', 'dp_demo',
-                        '--output', str(out), '--duration', '60', '--quiet', '--no-plot',
-                        # no wall-clock miss on a loaded machine (issue 14 removes the timeout)
-                        '--set', 'simulator.lockstep_timeout=5.0'],
+                        '--output', str(out), '--duration', '60', '--quiet', '--no-plot'],
                        capture_output=True, text=True, timeout=300)
         runs.append(_ground_truth(out / 'bag'))
     assert len(runs[0]) == 600

@@ -82,8 +82,8 @@ def run_runner(tmp, composed: bool, duration: float = 60.0) -> dict[str, np.ndar
     from marine_gnc.bags import BagReader
     out = tmp / ('composed' if composed else 'separate')
     args = [sys.executable, '-m', 'marine_gnc.nodes.scenario', 'dp_demo', '--output',
-            str(out), '--duration', str(duration), '--quiet', '--no-plot',
-            '--set', 'simulator.lockstep_timeout=5.0'] + (['--composed'] if composed else [])
+            str(out), '--duration', str(duration), '--quiet', '--no-plot'] + (
+                ['--composed'] if composed else [])
     proc = subprocess.run(args, capture_output=True, text=True, timeout=900, cwd=REPO)
     assert (out / 'bag' / 'metadata.yaml').exists(), proc.stdout[-2000:] + proc.stderr[-2000:]
     topics = {t: [] for t in ('ground_truth/odom', 'actuators/command', 'control/tau',
