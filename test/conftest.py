@@ -73,10 +73,9 @@ SLOW_TESTS = (
 #: test`` runs them one at a time after the rest. The rest runs two modules at a time
 #: (pytest-xdist, ``--dist loadscope``): the in-process tests and the seeded lockstep runs
 #: across processes (closed_loop_dp, golden, lockstep_repeatable, stack, two_vessels,
-#: simulator_restart), whose results do
-#: not depend on the load (issue 14: bitwise equal with both cores saturated); each worker
-#: claims its own ROS_DOMAIN_ID above. A new module that starts nodes outside lockstep, or
-#: times them, belongs here.
+#: simulator_restart), whose results do not depend on the load (issue 14: bitwise equal with
+#: both cores saturated); each worker claims its own ROS_DOMAIN_ID above. A new module that
+#: starts nodes outside lockstep, or times them, belongs here.
 SERIAL_MODULES = {
     'test_allocation_node.py', 'test_analyze_player.py', 'test_autopilot_node.py',
     'test_bad_input_processes.py', 'test_bag_recover.py', 'test_bags.py',

@@ -8,11 +8,11 @@ and requires identical ground truth and identical commands (tolerance 0).
 Each run: every node in its own process, the simulator in lockstep without a
 ``lockstep_timeout`` (it waits while the loop's nodes are alive: no wall-clock miss however
 loaded the machine is; the runs were recorded with a 5 s timeout and no miss), started
-paused; the probe
-waits until every node is on the graph, publishes the setpoint, then unpauses; it keeps every
-message stamped up to ``t_end`` of ``ground_truth/odom``, ``actuators/command`` and (DP)
-``control/tau``. The DP pid run also keeps its bag (via the ``scenario`` runner) so the
-recorded sensor inputs can be replayed into the current observer and controller.
+paused; the probe waits until every node is on the graph, publishes the setpoint, then
+unpauses; it keeps every message stamped up to ``t_end`` of ``ground_truth/odom``,
+``actuators/command`` and (DP) ``control/tau``. The DP pid run also keeps its bag (via the
+``scenario`` runner) so the recorded sensor inputs can be replayed into the current observer
+and controller.
 """
 
 from __future__ import annotations

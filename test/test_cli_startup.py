@@ -204,16 +204,14 @@ def test_tools_refuse_a_bad_value_on_one_line_before_starting(exe, args, want, t
 
 def test_every_scenario_passes_its_own_parameter_check():
     """The --set check refuses nothing a scenario file itself gives its nodes."""
-    from marine_gnc.nodes.stack import check_parameters, NODES
+    from marine_gnc.nodes.scenario import check_sets
+    from marine_gnc.nodes.stack import NODES
     from marine_gnc.runs.scenario import load_scenario
     checked = 0
     for path in sorted((REPO / 'config' / 'scenarios').glob('*.yaml')):
         if 'nodes:' not in path.read_text(encoding='utf-8'):
             continue        # an in-process route scenario (no nodes)
         sc = load_scenario(path.stem)
-        for node, values in sc.nodes.items():
-            if node in NODES:
-                assert check_parameters(node, {'vessel': sc.vessel, **values},
-                                        dict(values)) is None, (path.name, node)
-                checked += 1
+        check_sets(sc, sc.nodes)        # raises with the reason
+        checked += sum(node in NODES for node in sc.nodes)
     assert checked >= 20

@@ -276,13 +276,10 @@ class ThrustAllocator:
         self._cache: dict = {}
         self._cap_cache: dict = {}
         self.tau_scale = np.ones(3)
-        self._dw, self._ts = tuple(self.dof_weights.tolist()), (1.0, 1.0, 1.0)
-        self._k_thrust = [t.k_thrust for t in layout.thrusters]
         cap = self.capability()[1]
         # Residuals are measured as fractions of the pure capability; an unactuated DOF keeps 1.
         self.tau_scale = np.where(cap > 1e-9, cap, 1.0)
         self._cache.clear()     # structures built above used the provisional scale
-        self._ts = tuple(self.tau_scale.tolist())
 
     # ----------------------------------------------------------------- input checks
     def failed_mask(self, failed=None) -> np.ndarray:
@@ -594,9 +591,8 @@ class ThrustAllocator:
                 f[self._cols_of[i]] *= k
                 thrust[i] *= k
         thrust[mask] = 0.0
-        # Thruster.shaft_speed with its k computed once
-        speed = np.array([math.copysign(math.sqrt(abs(T) / k), T)
-                          for k, T in zip(self._k_thrust, thrust.tolist())])
+        speed = np.array([t.shaft_speed(T)
+                          for t, T in zip(self.layout.thrusters, thrust.tolist())])
         achieved = self.B @ f
         res = achieved - tau
         rn = self.weighted_residual(res)
@@ -615,7 +611,8 @@ class ThrustAllocator:
         r = np.asarray(residual, dtype=float)
         if r.shape != (3,):
             raise ValueError(f'residual must be [X, Y, N], got shape {r.shape}')
-        (r0, r1, r2), (w0, w1, w2), (s0, s1, s2) = r.tolist(), self._dw, self._ts
+        (r0, r1, r2), (w0, w1, w2) = r.tolist(), self.dof_weights.tolist()
+        s0, s1, s2 = self.tau_scale.tolist()
         q0, q1, q2 = r0 / s0, r1 / s1, r2 / s2       # squared as numpy does, q * q
         return math.sqrt(w0 * (q0 * q0) + w1 * (q1 * q1) + w2 * (q2 * q2))
 

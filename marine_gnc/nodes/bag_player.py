@@ -272,9 +272,8 @@ class BagPlayer(c.GncNode):
         return super().destroy_node()
 
 
-def parameters(over: dict) -> tuple[list, str]:
-    """The node's parameters for ``--help`` (the same for any ``-p`` value)."""
-    return list(SPECS), ''
+#: the node's parameters for ``--help`` (the same for any ``-p`` value)
+parameters = c.fixed_parameters(SPECS)
 
 
 def main(args=None) -> int:

@@ -37,6 +37,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPro
                        ReliabilityPolicy, qos_profile_sensor_data)
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import UInt64
 
 from marine_gnc.bags import header_stamp_ns
@@ -403,6 +404,7 @@ class GncNode(Node):
         self._sent: dict[str, int] = {}     # stamped topic -> newest stamp sent (ns)
         self._stamped_subs: list = []
         self._stamped_pubs: list = []
+        self._clock_topics: list[str] = []  # the time source's /clock subscription (sim time)
         self.refused: Counter = Counter()   # topic -> inputs refused (also /clock's)
         super().__init__(node_name, **kwargs)
         self._validators: dict[str, Validator] = {}
@@ -482,12 +484,8 @@ class GncNode(Node):
             on_msg = deliver
         else:
             def on_msg(msg) -> None:
-                stamp = read(msg)
-                recv[cell[0]] = stamp
+                recv[cell[0]] = read(msg)
                 deliver(msg)
-                # a /clock message that went back restarted the time line in its own callback
-                # (_restart_time_line cleared recv): it is still the newest one received
-                recv[cell[0]] = stamp
 
         def on_bytes(data: bytes) -> None:
             if len(data) > limit:
@@ -507,6 +505,8 @@ class GncNode(Node):
         cell[0] = sub.topic_name
         self._recv.setdefault(sub.topic_name, NO_STAMP)
         self._stamped_subs.append(sub)
+        if sub.msg_type is Clock:
+            self._clock_topics.append(sub.topic_name)
         return sub
 
     def _on_lockstep_query(self, msg: UInt64) -> None:
@@ -538,6 +538,11 @@ class GncNode(Node):
         # publishers' closures hold these dicts
         for stamps in (self._recv, self._sent):
             stamps.update(dict.fromkeys(stamps, NO_STAMP))
+        # except the /clock message that moved the clock (a jump runs inside its callback):
+        # it is the newest received, the first of the new time line, and the simulator's
+        # lockstep waits until every node has it
+        for topic in self._clock_topics:
+            self._recv[topic] = self.get_clock().now().nanoseconds
         loop = getattr(self, 'loop', None)
         reply = ''
         if jumped and hasattr(loop, 'time_jump'):
@@ -1025,6 +1030,12 @@ def serve(node_factories: list, args: list[str] | None = None,
             node.destroy_node()
         shutdown_quietly()
     return code
+
+
+def fixed_parameters(specs) -> Callable[[dict], tuple[list, str]]:
+    """The ``parameters`` function of a node whose specs do not depend on its ``-p`` values
+    (for :func:`run`'s ``--help`` and ``stack.node_parameters``)."""
+    return lambda over: (list(specs), '')
 
 
 def run(node_factory: Callable[[], Node], args: list[str] | None = None,

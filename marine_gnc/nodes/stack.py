@@ -37,6 +37,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.subscription import Subscription
 
 from marine_gnc.nodes import common as c
+from marine_gnc.params import check_values
 
 #: node name -> (module under marine_gnc.nodes, class): the nodes a stack can run
 NODES = {
@@ -93,16 +94,13 @@ def check_parameters(name: str, values: dict, given: dict) -> str | None:
     """The reason node ``name`` would refuse one of ``given`` at start-up (an unknown name,
     a value out of its range or choices), or None; ``values``: everything the node gets
     (its vessel selects the specs)."""
-    specs = {s.name: s for s in node_parameters(name, values)[0]}
-    for key, value in given.items():
-        if key in ROS_PARAMETERS:
-            continue
-        if key not in specs:
+    specs = node_parameters(name, values)[0]
+    known = {s.name for s in specs}.union(ROS_PARAMETERS)
+    for key in given:
+        if key not in known:
             return f'{name} has no parameter {key!r} (`{name} --help` lists them)'
-        reason = specs[key].check(value)
-        if reason:
-            return f'{name}.{key}: {reason}'
-    return None
+    reason = check_values(specs, given)
+    return f'{name}.{reason}' if reason else None
 
 
 def _compatible(pub_qos, sub_qos) -> bool:

@@ -213,9 +213,8 @@ class VisualizationNode(c.GncNode):
         return st.level, st.message, st.values
 
 
-def parameters(over: dict) -> tuple[list, str]:
-    """The node's parameters for ``--help`` (the same for any ``-p`` value)."""
-    return list(viz.PARAMS), ''
+#: the node's parameters for ``--help`` (the same for any ``-p`` value)
+parameters = c.fixed_parameters(viz.PARAMS)
 
 
 def main(args=None) -> int:
