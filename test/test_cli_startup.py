@@ -188,6 +188,8 @@ def test_every_tool_refuses_a_bad_argument_on_one_line(exe):
     ('scenario', ['dp_demo', '--set', 'simulator.real_time_factor=-1'],
      ['simulator.real_time_factor', '-1', '[0.01, ']),
     ('scenario', ['dp_demo', '--set', 'dp_controller.lawx=lqr'], ["'lawx'", 'dp_controller']),
+    ('scenario', ['dp_demo', '--set', 'dp_controller.pid.wn=0.1'],
+     ['dp_controller.pid.wn', '0.1', 'wrong type', 'a list of floats']),
     ('campaign', ['dp_demo_seeds', '--workers', 'abc'], ['--workers', "'abc'"]),
 ])
 def test_tools_refuse_a_bad_value_on_one_line_before_starting(exe, args, want, tmp_path):

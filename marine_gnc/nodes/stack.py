@@ -95,12 +95,28 @@ def check_parameters(name: str, values: dict, given: dict) -> str | None:
     a value out of its range or choices), or None; ``values``: everything the node gets
     (its vessel selects the specs)."""
     specs = node_parameters(name, values)[0]
-    known = {s.name for s in specs}.union(ROS_PARAMETERS)
-    for key in given:
-        if key not in known:
+    by_name = {s.name: s for s in specs}
+    for key, value in given.items():
+        if key in ROS_PARAMETERS:
+            continue
+        spec = by_name.get(key)
+        if spec is None:
             return f'{name} has no parameter {key!r} (`{name} --help` lists them)'
+        # a command-line value has no declared type: the one rclpy would refuse at start-up
+        if _family(value) != _family(spec.default):
+            allowed = c.allowed_text(spec.default, spec.lo, spec.hi, spec.choices)
+            return f'{name}.{key}: {value!r} refused (wrong type); allowed: {allowed}'
     reason = check_values(specs, given)
     return f'{name}.{reason}' if reason else None
+
+
+def _family(value) -> str:
+    """The parameter type family of a value (an integer is taken for a float)."""
+    if isinstance(value, bool):
+        return 'bool'
+    if isinstance(value, (int, float)):
+        return 'number'
+    return 'list' if isinstance(value, (list, tuple)) else type(value).__name__
 
 
 def _compatible(pub_qos, sub_qos) -> bool:
