@@ -49,9 +49,11 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m flake8 --max-line-length 99 $(wildcard $(LINT_PATHS))
 
-# Two lanes: the in-process tests and the seeded lockstep runs two modules at a time
-# (pytest-xdist, one per core: their results do not depend on the load), then the tests whose
-# figures depend on wall-clock timing (marked serial in test/conftest.py) one at a time.
+# Three lanes, each a pytest run (markers set in test/conftest.py): (1) the in-process tests
+# and the seeded lockstep runs, two modules at a time (pytest-xdist, one per core: their
+# results do not depend on the load); (2) the nodes outside lockstep (`paced`: bounds in
+# simulated time), two modules at a time; (3) the wall-clock latency figures and the CPU-hog
+# pairs (`alone`), one at a time on an otherwise idle machine.
 # pytest's exit code 5 ("no tests collected") is left as a failure: a suite that collects
 # nothing is broken, and CI must not pass on it.
 PYTEST_WORKERS ?= 2
@@ -60,10 +62,11 @@ pytest: $(STAMP)
 		timeout_arg='--timeout=$(PYTEST_TIMEOUT)'; else timeout_arg=''; fi; \
 	if $(PY) -c 'import xdist' 2>/dev/null && [ '$(PYTEST_WORKERS)' -gt 1 ]; then \
 		lane="-n $(PYTEST_WORKERS) --dist loadscope"; else lane=''; fi; \
-	echo "$(PY) -m pytest -q test -m 'not serial' $$lane $$timeout_arg $(PYTEST_ARGS)"; \
-	$(PY) -m pytest -q test -m 'not serial' $$lane $$timeout_arg $(PYTEST_ARGS) || status=$$?; \
-	echo "$(PY) -m pytest -q test -m serial $$timeout_arg $(PYTEST_ARGS)"; \
-	$(PY) -m pytest -q test -m serial $$timeout_arg $(PYTEST_ARGS) || status=$$?; \
+	for marks in 'not paced' 'paced and not alone' 'alone'; do \
+		par=$$lane; [ "$$marks" = alone ] && par=''; \
+		echo "$(PY) -m pytest -q test -m '$$marks' $$par $$timeout_arg $(PYTEST_ARGS)"; \
+		$(PY) -m pytest -q test -m "$$marks" $$par $$timeout_arg $(PYTEST_ARGS) || status=$$?; \
+	done; \
 	exit $${status:-0}
 
 test: lint pytest

@@ -68,15 +68,17 @@ SLOW_TESTS = (
 )
 
 
-#: Modules that run nodes as OS processes and depend on wall-clock timing (latency and flood
-#: figures, kill reports, pacing, nodes outside the lockstep such as los_guidance): ``make
-#: test`` runs them one at a time after the rest. The rest runs two modules at a time
-#: (pytest-xdist, ``--dist loadscope``): the in-process tests and the seeded lockstep runs
-#: across processes (closed_loop_dp, golden, lockstep_repeatable, stack, two_vessels,
-#: simulator_restart), whose results do not depend on the load (issue 14: bitwise equal with
-#: both cores saturated); each worker claims its own ROS_DOMAIN_ID above. A new module that
-#: starts nodes outside lockstep, or times them, belongs here.
-SERIAL_MODULES = {
+#: Modules that run nodes as OS processes outside lockstep (free-running sim time paced on the
+#: wall clock, nodes such as los_guidance that the lockstep does not wait for, process start
+#: and stop, SIGINT): marked ``paced``, ``make test`` runs them two modules at a time after
+#: the first lane; their bounds are in simulated time or counts, with margins that hold with
+#: one other such module on the second core (measured: the lane passes at -n 2). The first
+#: lane runs the rest two modules at a time too (pytest-xdist, ``--dist loadscope``): the
+#: in-process tests and the seeded lockstep runs across processes (closed_loop_dp, golden,
+#: lockstep_repeatable, stack, two_vessels, simulator_restart), whose results do not depend
+#: on the load (issue 14: bitwise equal with both cores saturated); each worker claims its
+#: own ROS_DOMAIN_ID above. A new module that starts nodes outside lockstep belongs here.
+PACED_MODULES = {
     'test_allocation_node.py', 'test_analyze_player.py', 'test_autopilot_node.py',
     'test_bad_input_processes.py', 'test_bag_recover.py', 'test_bags.py',
     'test_bounded_inputs.py', 'test_craft_simulator.py', 'test_dp_controller_node.py',
@@ -86,15 +88,23 @@ SERIAL_MODULES = {
     'test_simulator_node.py', 'test_time_jump_nodes.py', 'test_use_cases.py',
     'test_visualization.py',
 }
+#: Of those, the modules whose figures are wall-clock latencies and gaps (the IMU flood's
+#: p99, a kill reported within 2 s, /clock gaps while the real-time factor changes, SIGINT
+#: within 1 s) or that load both cores themselves (the CPU-hog pairs): marked ``alone``
+#: too, run one at a time last, on an otherwise idle machine.
+ALONE_MODULES = {'test_bounded_inputs.py', 'test_lockstep_load.py'}
 
 
 def pytest_collection_modifyitems(config, items):
     """Mark the slow tests (``-m 'not slow'``: the fast inner loop of ``make check``) and the
-    serial ones (``-m serial``: nodes across processes)."""
+    paced and alone ones (``-m paced``: nodes outside lockstep; ``-m alone``: wall-clock
+    figures, run one at a time)."""
     for item in items:
         path = item.nodeid.split('::')[0]
         name = '/'.join(path.split('/')[-1:]) + '::' + item.nodeid.split('::', 1)[-1]
         if Path(path).name in SLOW_MODULES or name.startswith(SLOW_TESTS):
             item.add_marker(pytest.mark.slow)
-        if Path(path).name in SERIAL_MODULES:
-            item.add_marker(pytest.mark.serial)
+        if Path(path).name in PACED_MODULES:
+            item.add_marker(pytest.mark.paced)
+        if Path(path).name in ALONE_MODULES:
+            item.add_marker(pytest.mark.alone)

@@ -147,17 +147,20 @@ node.create_subscription(Imu, 'imu/data', lambda m: last.append(m) if len(last) 
                          else last.__setitem__(0, m), qos_profile_sensor_data)
 pub = node.create_publisher(Imu, 'imu/data', qos_profile_sensor_data)
 rate, seconds = float(sys.argv[1]), float(sys.argv[2])
+# the flood's seconds count from the first IMU message it has to repeat (discovery of this
+# new participant takes a variable part of a second on a loaded machine)
+give_up = time.monotonic() + 30.0
+while not last and time.monotonic() < give_up:
+    rclpy.spin_once(node, timeout_sec=0.01)
 t_end = time.monotonic() + seconds
 k, t_next = 0, time.monotonic()
-while time.monotonic() < t_end:
+while last and time.monotonic() < t_end:
     rclpy.spin_once(node, timeout_sec=0.0)
     now = time.monotonic()
     if now < t_next:
         time.sleep(min(t_next - now, 0.002))
         continue
     t_next += 1.0 / rate
-    if not last:
-        continue
     m = last[0]
     if k % 3 == 1:
         m = Imu(header=m.header)            # zero orientation quaternion: invalid

@@ -121,12 +121,20 @@ def _sim_status(probe: Probe):
 
 
 @pytest.mark.slow
-def test_a_killed_node_pauses_the_run_and_its_restart_resumes_it(domain_id, tmp_path):
-    """Acceptance 2: SIGKILL dp_controller; reported within 2 s, /clock stops; restart."""
-    nodes = {'kalman_observer': DP, 'dp_controller': DP, 'allocation': DP}
+@pytest.mark.parametrize('late', [0.0, 3.0], ids=['together', 'controller_3s_late'])
+def test_a_killed_node_pauses_the_run_and_its_restart_resumes_it(domain_id, tmp_path, late):
+    """Acceptance 2: SIGKILL dp_controller; reported within 2 s, /clock stops; restart.
+
+    ``controller_3s_late``: dp_controller starts 3 s after the others (a slow start on a
+    loaded machine, which made this test flaky): the lockstep start waits for it, so that
+    the monitor knows it before it is killed (the loop was the allocation alone, hearing
+    /clock, and the periods went quiet with simulated time running on)."""
+    nodes = {'kalman_observer': DP, 'allocation': DP}
     procs = {n: start_node(n, p, tmp_path) for n, p in nodes.items()}
     procs['simulator'] = start_node('simulator', {'lockstep': True, 'real_time_factor': 10.0,
                                                   'seed': 3}, tmp_path)
+    time.sleep(late)
+    procs['dp_controller'] = start_node('dp_controller', DP, tmp_path)
     probe = Probe(domain_id, 'kill_probe')
     clock: list = []            # (wall, sim time)
     probe.node.create_subscription(Clock, c.CLOCK, lambda m: clock.append(
@@ -143,7 +151,8 @@ def test_a_killed_node_pauses_the_run_and_its_restart_resumes_it(domain_id, tmp_
         def reported():
             st = _sim_status(probe)
             return st is not None and st[0] == 2 and 'dp_controller' in st[1]
-        assert probe.spin_until(reported, 5.0), _sim_status(probe)
+        assert probe.spin_until(reported, 5.0), (
+            _sim_status(probe), {n: p.log_path.read_text()[-1500:] for n, p in procs.items()})
         t_seen = time.monotonic() - t_kill
         probe.spin_for(0.3)
         t_held = clock[-1][1]

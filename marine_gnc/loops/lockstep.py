@@ -25,6 +25,22 @@ simulator tells the two apart from the nodes' own progress (:class:`LockstepMoni
   by an input that sender had not taken yet, whose own sender already counted it: the
   imbalance goes back, at worst, to the simulator, whose count is exact.) The simulator
   then steps on without the command: the same decision in every run, at the same period.
+* A wave is complete when every known node that is not gone has answered, and at least as
+  many nodes as the simulator sees live report writers: a node that started after the
+  others and has answered nothing yet holds the decision (the simulator asks it at once,
+  :meth:`LockstepMonitor.unseen`). The lockstep start waits for a loop that is closed by a
+  path from the measurements (:meth:`LockstepMonitor.closed`): ``/clock`` and the actuator
+  health reach the allocation with or without a controller.
+* A message of the simulator's best-effort sensors (``gnss/fix``, ``imu/data``: real
+  drivers publish them best effort, and the nodes subscribe so) can be lost in transport; a
+  node of the loop that has still not received the newest one a second after a wave first
+  showed it missing gets it again (:meth:`LockstepMonitor.lost`): the same message, so a
+  node that took the first one refuses the repeat (its stamp is not newer) and the run is
+  unchanged; otherwise the run goes on instead of waiting for a message that cannot come.
+* A message a node of the loop has still not received after five complete waves over 10 s
+  (it is idle, so the message is not queued) was sent before the receiver's subscription had
+  matched the sender and will not come (:meth:`LockstepMonitor.dropped`): the period goes on
+  without its command, named in a WARN.
 * A node of the loop that is **gone** (its liveliness lapsed: DDS reports it within the
   lease, also for a SIGKILL) is named; the simulator holds simulated time until it is back.
   A node that comes back (a restart) is not held to the messages sent before it existed.
@@ -90,6 +106,8 @@ class Verdict:
     kind: str
     text: str = ''
     nodes: tuple[str, ...] = ()
+    #: WAIT for messages: (node, topic, newest received, newest sent) of :meth:`unbalanced`
+    missing: tuple = ()
 
 
 def encode(report: Report) -> list[tuple[str, str]]:
@@ -156,6 +174,12 @@ class LockstepMonitor:
         self._newest: dict[tuple[str, str], int] = {}
         #: topic -> the wave whose answers first showed the newest stamp a node sent on it
         self.sent_wave: dict[str, int] = {}
+        #: (topic, newest sent stamp) -> wall time it was first seen missing or last resent
+        self._missing_since: dict[tuple[str, int], float] = {}
+        #: messages sent again (:meth:`lost`)
+        self.resent = 0
+        #: (node, topic, newest sent) -> (wall time first missing, complete waves since)
+        self._stuck: dict[tuple[str, str, int], tuple[float, int]] = {}
 
     # ------------------------------------------------------------------ inputs
     def liveliness(self, alive: int, alive_change: int = 0, not_alive_change: int = 0) -> None:
@@ -183,6 +207,8 @@ class LockstepMonitor:
         (nodes that answer first after this are new to the period)."""
         self.period_wave = self.wave
         self._prev = None
+        self._missing_since = {}
+        self._stuck = {}
 
     def report(self, rep: Report) -> str | None:
         """Take one answer; returns the node's name when it is new or back after being
@@ -209,8 +235,17 @@ class LockstepMonitor:
         return set(self.last) - self.gone
 
     def complete(self) -> bool:
-        """Has every node that is not gone answered the current wave?"""
-        return self.expected() <= set(self.answers)
+        """Has every node that is not gone answered the current wave, and as many nodes as
+        there are live report writers? (A node that started after the lockstep start and has
+        answered no wave yet is not :meth:`expected`, but it is alive: until it answers, or
+        its writer is lost, nothing is decided without it.)"""
+        return self.expected() <= set(self.answers) and len(self.answers) >= self.alive
+
+    def unseen(self) -> int:
+        """Live report writers beyond the nodes known (not gone): nodes that have answered
+        no wave yet. The simulator asks them at once (:meth:`start_wave`), even in a period
+        whose command comes, so that a node of the loop is known before it can be lost."""
+        return max(0, self.alive - len(self.expected()))
 
     def newly_gone(self) -> list[str]:
         """The nodes that have not answered the current wave, when DDS reported at least as
@@ -223,6 +258,53 @@ class LockstepMonitor:
         self.losses -= len(missing)
         self.gone.update(missing)
         return missing
+
+    def lost(self, missing: Iterable[tuple], best_effort: Iterable[str], now: float,
+             after: float) -> list[str]:
+        """The simulator's best-effort topics to send again: a node of the loop has not
+        received their newest message (``missing``: :attr:`Verdict.missing`) for ``after``
+        wall seconds since a wave first showed it, or since it was last sent again.
+
+        Parameters
+        ----------
+        missing : iterable of tuple
+            (node, topic, newest received, newest sent stamps) of a WAIT verdict.
+        best_effort : iterable of str
+            The simulator's best-effort published topics.
+        now, after : float
+            Wall time (s) and the wait (s) before a message counts as lost.
+        """
+        best_effort = set(best_effort)
+        out = []
+        for _, topic, _, want in missing:
+            if topic not in best_effort:
+                continue
+            key = (topic, max(want))
+            since = self._missing_since.setdefault(key, now)
+            if now - since >= after and topic not in out:
+                self._missing_since[key] = now
+                out.append(topic)
+        if out:
+            self.resent += len(out)
+        return out
+
+    def dropped(self, missing: Iterable[tuple], now: float, after: float,
+                waves: int = 5) -> list[tuple]:
+        """Messages of the loop's nodes that will not come: the receiver has answered at
+        least ``waves`` complete waves over ``after`` wall seconds without them (it is idle
+        between callbacks, so the message is not queued either): sent before the
+        receiver's subscription had matched the sender (a node that has just started or
+        restarted), DDS does not deliver it later. Returns the (node, topic, received,
+        sent) entries of ``missing`` that are dropped; the period goes on without them."""
+        out = []
+        for entry in missing:
+            node, topic, _, want = entry
+            key = (node, topic, max(want))
+            first, count = self._stuck.get(key, (now, 0))
+            self._stuck[key] = (first, count + 1)
+            if count + 1 >= waves and now - first >= after:
+                out.append(entry)
+        return out
 
     def _reports(self) -> dict[str, Report]:
         reps = {n: self.last[n] for n in self.gone if n in self.last}
@@ -237,6 +319,15 @@ class LockstepMonitor:
         downstream = _reach(reps, set(sim_sent), 'recv', 'sent')
         upstream = _reach(reps, set(self.command_topics), 'sent', 'recv')
         return downstream & upstream
+
+    def closed(self, sim_sent: dict[str, int], feedback: Iterable[str]) -> bool:
+        """Is there a path from the simulator's measurements (its outputs but ``feedback``:
+        the clock, the actuator health) through the nodes that answered to a command topic?
+        The lockstep start waits for one: with the controller not up yet, the allocation (it
+        hears ``/clock`` and the actuator health) is a loop of its own that never sends a
+        command, and every period would go quiet."""
+        feedback = set(feedback)
+        return bool(self.members({t: s for t, s in sim_sent.items() if t not in feedback}))
 
     def _sent(self, reps: dict[str, Report], sim_sent: dict[str, int]) -> dict[str, set]:
         """Topic -> the newest stamps its producers sent (NONE left out)."""
@@ -332,7 +423,8 @@ class LockstepMonitor:
             self._prev = None
             n, t, s, want = missing[0]
             return Verdict(WAIT, f'{n} has not received the newest {t} (has {s}, sent '
-                           f'{sorted(want)})', tuple(sorted({m[0] for m in missing})))
+                           f'{sorted(want)})', tuple(sorted({m[0] for m in missing})),
+                           tuple(missing))
         sig = (tuple(sorted((n, reps[n].signature()) for n in members)),
                tuple(sorted(sim_sent.items())))
         if self._prev == sig:

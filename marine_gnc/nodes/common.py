@@ -227,8 +227,12 @@ class _NotingPublisher(Publisher):
     """A publisher that keeps the stamp of the newest message it sent (the node's lockstep
     progress report); set up by :meth:`GncNode.create_publisher`."""
 
+    #: the newest message published (the simulator sends a lost best-effort one again)
+    newest = None
+
     def publish(self, msg) -> None:
         super().publish(msg)
+        self.newest = msg
         self.note_sent(msg)
 
     def note_sent(self, msg) -> None:

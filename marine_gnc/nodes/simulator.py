@@ -22,6 +22,11 @@ wall seconds steps on without the command and counts a miss (``lockstep_misses``
 behaviour, which makes a run depend on the machine's load. A command publisher that is not a
 marine_gnc node (a driver, a test probe) does not report its progress: the simulator then
 waits for it as long as it is on the graph (or up to the explicit ``lockstep_timeout``).
+A best-effort sensor message a node of the loop still lacks 1 s after a wave showed it
+missing (lost in transport) is sent again, WARN (``lockstep_resent`` on ``/diagnostics``); a
+message a node still lacks after five waves over 10 s while it is idle (sent before its
+subscription matched: a node that had just started) cannot come, and the period goes on
+without its command, WARN naming node, topic and stamp (``lockstep_dropped_periods``).
 
 Pacing (``real_time_factor``): each plant step waits until its wall-clock time at the current
 factor, at most one step of wall time; a new factor applies at once (the wait in progress
@@ -51,11 +56,13 @@ moment, say), and ``wave_hs`` > 0 adds a wave-induced roll moment from a spectru
 
 from __future__ import annotations
 
+import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.qos import ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
 from std_msgs.msg import UInt64
@@ -91,11 +98,19 @@ class Simulator(c.GncNode):
     WAVE_DELAY = 0.02
     #: wall seconds of waiting after which the wait is reported (WARN, what it waits for)
     STALL_REPORT = 5.0
+    #: wall seconds a node of the loop may lack the newest best-effort sensor message before
+    #: it is sent again (lost in transport; a repeat of one that came is refused by stamp)
+    RESEND_AFTER = 1.0
+    #: wall seconds (and five complete waves) a node of the loop may stay idle without a
+    #: message sent to it before the message counts as never coming (sent before the
+    #: receiver's subscription matched: a node that had just started)
+    DROP_AFTER = 10.0
     #: wall seconds a node has to answer a wave before, with a writer lost, it is gone
     GONE_GRACE = 0.3
 
     def __init__(self, **kwargs):
         super().__init__('simulator', **kwargs)
+        self._census_wave = -math.inf      # wall time of the last wave for unseen nodes
         self.vessel_name = self.declare_spec(VESSEL_SPEC)
         self.craft_mode = is_craft_vessel(self.vessel_name)
         model = (load_craft if self.craft_mode else load_vessel)(self.vessel_name)
@@ -144,6 +159,7 @@ class Simulator(c.GncNode):
             event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
         self._wave_due = False
         self._seen: dict[str, float] = {}     # graph node -> when the census first saw it
+        self.dropped_periods = 0        # periods whose command could not come: a message lost
         self.quiet_periods = 0          # periods that went on without a command: the loop
         self._lockstep_state: tuple | None = None     # (level, message) while waiting long
         # lockstep_timeout counts only when given (params file, -p, or set live)
@@ -313,6 +329,8 @@ class Simulator(c.GncNode):
         st = self.loop.status(self.now_sec())
         level, message, values = _LEVELS[st.level], st.message, dict(st.values)
         values['lockstep_quiet_periods'] = self.quiet_periods
+        values['lockstep_resent'] = self.monitor.resent
+        values['lockstep_dropped_periods'] = self.dropped_periods
         if self._lockstep_state is not None and self._lockstep_state[0] >= st.level:
             level, message = _LEVELS[self._lockstep_state[0]], self._lockstep_state[1]
         return level, message, values
@@ -326,8 +344,9 @@ class Simulator(c.GncNode):
         except ValueError as exc:
             return self.refuse(c.LOCKSTEP_REPORT, str(exc))
         was_gone = rep.node in self.monitor.gone
-        if self.monitor.report(rep) and was_gone:
-            self.get_logger().info(f'lockstep: {rep.node} is back')
+        if self.monitor.report(rep):
+            self.get_logger().info(f'lockstep: {rep.node} is back' if was_gone else
+                                   f'lockstep: {rep.node} answers (wave {rep.wave})')
 
     def on_liveliness(self, info) -> None:
         """DDS: the number of live report writers changed (a node started, ended or its
@@ -392,14 +411,22 @@ class Simulator(c.GncNode):
 
     def _await_command(self, executor, t_out: float, run: dict) -> str:
         """Lockstep: run the executor until the command of the period ending at ``t_out``
-        is in ('command'), or it cannot come ('quiet'), or an explicit ``lockstep_timeout``
-        ran out ('miss'), or a stop is requested ('stop')."""
+        is in ('command'), or it cannot come ('quiet'; 'dropped': a message of the loop was
+        lost, see :meth:`LockstepMonitor.dropped`), or an explicit ``lockstep_timeout`` ran
+        out ('miss'), or a stop is requested ('stop')."""
         loop, mon = self.loop, self.monitor
         mon.start_period()
         t0 = time.monotonic()
         timeout = run['lockstep_timeout'] if self._timeout_opt_in else 0.0
         settled = getattr(executor, 'settled', None)
         next_wave, asked = t0 + self.WAVE_DELAY, None
+        if mon.unseen() and t0 - self._census_wave > 0.2:
+            # a report writer of a node that has answered no wave yet (it started after the
+            # lockstep start): ask now, the command coming or not, so that the node is known
+            # to the monitor before it can be lost (a SIGKILLed controller never seen would
+            # leave a loop without members: quiet periods instead of time held)
+            self._start_wave()
+            asked = self._census_wave = t0
         reported = t0 + self.STALL_REPORT
         verdict = Verdict(WAIT)
         try:
@@ -433,6 +460,18 @@ class Simulator(c.GncNode):
                             return 'quiet'
                         verdict = Verdict(WAIT, 'data paths not matched yet: ' + ', '.join(
                             f'{n} {t}' for n, t in unmatched))
+                    if verdict.missing:
+                        self._resend(mon.lost(verdict.missing, self._best_effort(), now,
+                                              self.RESEND_AFTER), verdict)
+                        dropped = mon.dropped(verdict.missing, now, self.DROP_AFTER)
+                        if len(dropped) == len(verdict.missing):
+                            self.get_logger().warning(
+                                f'lockstep: the command of t = {t_out:.2f} s cannot come: ' +
+                                ', '.join(f'{n} never received {t} of t = {max(w) * 1e-9:.2f} s'
+                                          for n, t, _, w in dropped) +
+                                f' (idle for {self.DROP_AFTER:.0f} s: sent before its '
+                                'subscription matched); simulated time goes on without it')
+                            return 'dropped'
                     asked = None
                     next_wave = now + (0.002 if verdict.text.startswith('balanced once')
                                        else 0.2 if verdict.kind == GONE else 0.02)
@@ -445,6 +484,26 @@ class Simulator(c.GncNode):
                 self._spin_step(executor, 0.02)
         finally:
             self._lockstep_state = None
+
+    def _not_measurements(self) -> list[str]:
+        """The simulator's outputs that reach nodes without closing the loop: the clock and
+        the actuator health and state (the allocation hears them, controller or not)."""
+        return [p.topic_name for p in (self.pub_clock, getattr(self, 'pub_health', None),
+                                       getattr(self, 'pub_act', None)) if p is not None]
+
+    def _best_effort(self) -> list[str]:
+        return [p.topic_name for p in self._stamped_pubs
+                if p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT]
+
+    def _resend(self, topics: list[str], verdict: Verdict) -> None:
+        """Publish the newest message of each of ``topics`` again (lost in transport)."""
+        for pub in self._stamped_pubs:
+            if pub.topic_name in topics and pub.newest is not None:
+                pub.publish(pub.newest)
+                self.get_logger().warning(
+                    f'lockstep: {", ".join(verdict.nodes)} still without the newest '
+                    f'{pub.topic_name} after {self.RESEND_AFTER:.0f} s (a best-effort message '
+                    'lost in transport): sent again', throttle_duration_sec=5.0)
 
     def _quiet_note(self, t_out: float) -> None:
         """Log a period that goes on without its command because a node of the loop came
@@ -463,13 +522,18 @@ class Simulator(c.GncNode):
         Every node on the graph has answered the current wave, or has been on the graph for
         ``min(1, match_wait)`` s without a report writer or ``/diagnostics`` (the scenario
         runner, a tool, a test probe: not a marine_gnc node); and every data path of the
-        loop is matched at both ends. A node whose endpoints are
+        loop is matched at both ends, and it is closed: a path of data from the sensors to the
+        command, not only the clock and the actuator feedback (:meth:`LockstepMonitor.closed`;
+        a controller still starting is waited for).
+        A node whose endpoints are
         discovered only in part therefore holds the start instead of joining the loop after
         its first period (it would miss the first fix, and the run would differ).
         """
         mon = self.monitor
         writers = {self._fq(i) for i in self.get_publishers_info_by_topic(c.LOCKSTEP_REPORT)}
         if not writers or not writers <= set(mon.answers):
+            return False
+        if not mon.closed(self._sent, self._not_measurements()):
             return False
         now = time.monotonic()
         me = self.get_fully_qualified_name()
@@ -549,10 +613,15 @@ class Simulator(c.GncNode):
                     asked = now
             self._spin_until(executor, time.monotonic() + 0.02)
         missing = self._unmatched() if self.monitor.last else []
+        if missing:
+            why = f'{", ".join(f"{n} {t}" for n, t in missing)} not matched'
+        elif not sum(self.count_publishers(s.topic_name) for s in self._command_subs):
+            why = 'no actuator publisher'
+        else:
+            why = ('no path of data from the sensors to the command through the nodes '
+                   'that answered: a node of the loop not started?')
         self.get_logger().warning(
-            'lockstep: the loop is not complete on the graph yet' +
-            (f' ({", ".join(f"{n} {t}" for n, t in missing)} not matched)' if missing
-             else ' (no actuator publisher)') + '; starting anyway')
+            f'lockstep: the loop is not complete on the graph yet ({why}); starting anyway')
 
     #: wall seconds the lockstep start waits after the loop is on the graph, for the data
     #: paths to match, when the loop has nodes that do not report (not marine_gnc nodes;
@@ -623,6 +692,8 @@ class Simulator(c.GncNode):
                         loop.missed()
                     elif outcome == 'quiet':
                         self.quiet_periods += 1
+                    elif outcome == 'dropped':
+                        self.dropped_periods += 1
                     if outcome != 'command':
                         self._pace_reset = True
             now = time.monotonic()
