@@ -7,9 +7,12 @@ Publishes ``gnss/fix`` (NavSatFix), ``imu/data`` (Imu, frame ``imu_link_frd``),
 position = azimuth angle rad) or ``sim/tau_ideal`` (WrenchStamped, bypasses the actuators).
 
 The simulator runs on the wall clock and *is* the clock of the others (``publish_clock``).
-In ``lockstep`` mode it waits, each control period, for the actuator command stamped with
-that period's measurement time before stepping on, for as long as the nodes of the loop are
-alive, so a seeded closed loop is bitwise repeatable however loaded the machine is. Whether
+In ``lockstep`` mode simulated time holds at 0 until the loop is on the graph and closed (a
+path from the sensors to the actuator command through the nodes; nodes may be started in
+any order, one terminal after the other), then it waits, each control period, for the
+actuator command stamped with that period's measurement time before stepping on, for as
+long as the nodes of the loop are alive, so a seeded closed loop is bitwise repeatable
+however loaded the machine is. Whether
 the command can still come is decided from the nodes' own progress, not from a wall-clock
 timeout (:mod:`marine_gnc.loops.lockstep`): when every node of the loop has taken every
 message and sent nothing more (the first period of a DP run: the observer has no fix yet),
@@ -587,12 +590,32 @@ class Simulator(c.GncNode):
         and an actuator publisher) and, for marine_gnc nodes, every node has answered and
         every data path of the loop is matched, so that no first message is lost and
         discovery does not cost the first periods. Loops with other nodes (a driver, a test
-        probe) get ``match_wait`` seconds for their data paths."""
-        t_end = time.monotonic() + timeout
+        probe) get ``match_wait`` seconds for their data paths.
+
+        Until a sensor subscriber and an actuator publisher are on the graph, time holds
+        however long that takes (nodes started by hand, one terminal after the other), with
+        a WARN every 10 s; from then on the rest of the loop gets ``timeout`` wall seconds
+        (a controller still starting), then time starts anyway, WARN saying what is missing.
+        """
+        t_end = math.inf
+        told = time.monotonic() + 10.0
         asked = None
-        while c.running(self.context) and time.monotonic() < t_end:
+        while c.running(self.context) and self._run['lockstep'] and time.monotonic() < t_end:
             cmd = sum(self.count_publishers(s.topic_name) for s in self._command_subs)
-            if self.pub_imu.get_subscription_count() > 0 and cmd > 0:
+            if self.pub_imu.get_subscription_count() == 0 or cmd == 0:
+                if time.monotonic() >= told:
+                    told = time.monotonic() + 10.0
+                    self.get_logger().warning(
+                        'lockstep: simulated time holds at 0 s until the loop is on the graph '
+                        '(' + ' and '.join(w for w, ok in (
+                            (f'a subscriber of {self.pub_imu.topic_name}',
+                             self.pub_imu.get_subscription_count() > 0),
+                            ('a publisher of ' + ' or '.join(
+                                s.topic_name for s in self._command_subs), cmd > 0)) if not ok)
+                        + ' missing)')
+            else:
+                if t_end == math.inf:
+                    t_end = time.monotonic() + timeout
                 outside = self._outside()
                 now = time.monotonic()
                 if outside and all(now - self._seen.setdefault(n, now) >= min(
@@ -612,6 +635,8 @@ class Simulator(c.GncNode):
                     self._start_wave()
                     asked = now
             self._spin_until(executor, time.monotonic() + 0.02)
+        if not (c.running(self.context) and self._run['lockstep']):
+            return
         missing = self._unmatched() if self.monitor.last else []
         if missing:
             why = f'{", ".join(f"{n} {t}" for n, t in missing)} not matched'
