@@ -50,20 +50,23 @@ lint: $(STAMP)
 	$(PY) -m flake8 --max-line-length 99 $(wildcard $(LINT_PATHS))
 
 # Three lanes, each a pytest run (markers set in test/conftest.py): (1) the in-process tests
-# and the seeded lockstep runs, two modules at a time (pytest-xdist, one per core: their
-# results do not depend on the load); (2) the nodes outside lockstep (`paced`: bounds in
-# simulated time), two modules at a time; (3) the wall-clock latency figures and the CPU-hog
-# pairs (`alone`), one at a time on an otherwise idle machine.
+# and the seeded lockstep runs, three modules at a time on the 2 cores (pytest-xdist: their
+# results do not depend on the load, and a third worker fills the cores while the others
+# start processes: 520 s against 584-664 s with two); (2) the nodes outside lockstep
+# (`paced`: bounds in simulated time), two modules at a time; (3) the wall-clock latency
+# figures and the CPU-hog pairs (`alone`), one at a time on an otherwise idle machine.
 # pytest's exit code 5 ("no tests collected") is left as a failure: a suite that collects
 # nothing is broken, and CI must not pass on it.
 PYTEST_WORKERS ?= 2
+LOCKSTEP_WORKERS ?= 3
 pytest: $(STAMP)
 	@if $(PY) -c 'import pytest_timeout' 2>/dev/null; then \
 		timeout_arg='--timeout=$(PYTEST_TIMEOUT)'; else timeout_arg=''; fi; \
 	if $(PY) -c 'import xdist' 2>/dev/null && [ '$(PYTEST_WORKERS)' -gt 1 ]; then \
-		lane="-n $(PYTEST_WORKERS) --dist loadscope"; else lane=''; fi; \
+		lane="-n $(PYTEST_WORKERS) --dist loadscope"; \
+		lane1="-n $(LOCKSTEP_WORKERS) --dist loadscope"; else lane=''; lane1=''; fi; \
 	for marks in 'not paced' 'paced and not alone' 'alone'; do \
-		par=$$lane; [ "$$marks" = alone ] && par=''; \
+		par=$$lane; [ "$$marks" = alone ] && par=''; [ "$$marks" = 'not paced' ] && par=$$lane1; \
 		echo "$(PY) -m pytest -q test -m '$$marks' $$par $$timeout_arg $(PYTEST_ARGS)"; \
 		$(PY) -m pytest -q test -m "$$marks" $$par $$timeout_arg $(PYTEST_ARGS) || status=$$?; \
 	done; \

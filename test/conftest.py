@@ -73,7 +73,7 @@ SLOW_TESTS = (
 #: and stop, SIGINT): marked ``paced``, ``make test`` runs them two modules at a time after
 #: the first lane; their bounds are in simulated time or counts, with margins that hold with
 #: one other such module on the second core (measured: the lane passes at -n 2). The first
-#: lane runs the rest two modules at a time too (pytest-xdist, ``--dist loadscope``): the
+#: lane runs the rest three modules at a time (pytest-xdist, ``--dist loadscope``): the
 #: in-process tests and the seeded lockstep runs across processes (closed_loop_dp, golden,
 #: lockstep_repeatable, stack, two_vessels, simulator_restart), whose results do not depend
 #: on the load (issue 14: bitwise equal with both cores saturated); each worker claims its

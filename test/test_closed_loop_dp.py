@@ -4,7 +4,10 @@ simulator, kalman_observer, dp_controller and allocation run as separate process
 the ``scenario`` runner) on this test's own ROS_DOMAIN_ID, in lockstep simulated time. The
 supply vessel of Example 13.4 steps from the origin to 10 m N, 10 m E, 30 deg in current
 0.5 m/s from 45 deg, waves Hs 2.5 m / Tp 9 s, slowly varying wind, with a 30 s GNSS dropout.
-Each law is run once (600 s simulated, about a minute of wall time).
+Each law is run once (600 s simulated): ``pid`` as four processes (about a minute of wall
+time), ``lqr`` and ``fl_ned`` with ``--composed`` (the same four nodes on the runner's
+executor, a quarter of the time; ``test/test_stack.py`` holds composed and four-process runs
+bitwise equal, and ``test/test_golden.py`` the four-process ``lqr`` loop to its recording).
 """
 
 import json
@@ -14,6 +17,8 @@ import sys
 import pytest
 
 LAWS = ('pid', 'lqr', 'fl_ned')
+#: the laws run composed in the runner's process (the others as four processes)
+COMPOSED = ('lqr', 'fl_ned')
 
 
 @pytest.fixture(scope='module', params=LAWS)
@@ -22,7 +27,7 @@ def run(request, tmp_path_factory):
     out = tmp_path_factory.mktemp(f'dp_{law}')
     proc = subprocess.run(
         [sys.executable, '-m', 'marine_gnc.nodes.scenario', 'dp_demo', '--output', str(out),
-         '--set', f'dp_controller.law={law}'],
+         '--set', f'dp_controller.law={law}'] + (['--composed'] if law in COMPOSED else []),
         capture_output=True, text=True, timeout=900)
     summary_path = out / 'summary.json'
     assert summary_path.exists(), proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -71,7 +76,8 @@ def test_observer_filters_waves_and_dead_reckons(run):
 
 
 def test_messages_crossed_processes(run):
-    """The figures come from messages that actually travelled between the processes."""
+    """The figures come from messages that actually travelled between the processes (the
+    composed laws: between the nodes on the runner's executor)."""
     _, _, s, _ = run
     m = s['messages']
     n_ticks = 600.0 / 0.1
@@ -97,8 +103,13 @@ def test_bag_has_the_run(run):
 
 
 def test_every_node_ran_cleanly(run):
-    """No node crashed or logged a traceback, and each exited 0 on SIGINT."""
-    _, _, s, out = run
+    """No node crashed or logged a traceback, and each exited 0 on SIGINT (composed: the
+    runner's own output has no traceback and it exited 0)."""
+    law, proc, s, out = run
+    if law in COMPOSED:
+        assert s['composed'] and proc.returncode == 0
+        assert 'Traceback' not in proc.stdout + proc.stderr
+        return
     assert s['exit_codes'] == {n: 0 for n in
                                ('simulator', 'kalman_observer', 'dp_controller', 'allocation')}
     for node in s['exit_codes']:
