@@ -11,6 +11,7 @@ first commands come from the first periods with a fix, as in a run started all a
 
 from __future__ import annotations
 
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -28,9 +29,10 @@ def test_time_holds_until_the_loop_started_by_hand_is_closed(domain_id, tmp_path
     cmds: list = []
     probe.node.create_subscription(Clock, c.CLOCK,
                                    lambda m: clock.append(c.stamp_to_sec(m.clock)), 10)
+    # deep history: a probe that falls behind on a loaded machine must not lose commands
     probe.node.create_subscription(JointState, c.ACTUATOR_COMMAND,
                                    lambda m: cmds.append(c.stamp_to_sec(m.header.stamp)),
-                                   c.RELIABLE_QOS)
+                                   QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     try:
         assert probe.spin_until(lambda: 'simulator' in probe.node.get_node_names(), 30.0)
         probe.spin_for(3.0)
@@ -51,7 +53,10 @@ def test_time_holds_until_the_loop_started_by_hand_is_closed(domain_id, tmp_path
         assert alone == 0.0 and unclosed == 0.0
         assert 'starting anyway' not in log
         assert min(cmds) <= 1.0                     # from the first periods with a fix
-        assert len(cmds) >= 0.9 * clock[-1] / 0.1 - 10
+        # then one for every period (none went quiet), but the last ones still in flight
+        probe.spin_for(1.0)
+        periods = {round(t * 10) for t in cmds}
+        assert len(periods) >= round(10 * (max(cmds) - min(cmds))) + 1 - 2, sorted(periods)
     finally:
         probe.close()
         for p in procs.values():
