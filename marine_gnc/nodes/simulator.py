@@ -602,17 +602,17 @@ class Simulator(c.GncNode):
         asked = None
         while c.running(self.context) and self._run['lockstep'] and time.monotonic() < t_end:
             cmd = sum(self.count_publishers(s.topic_name) for s in self._command_subs)
-            if self.pub_imu.get_subscription_count() == 0 or cmd == 0:
+            absent = ([f'a subscriber of {self.pub_imu.topic_name}']
+                      if self.pub_imu.get_subscription_count() == 0 else [])
+            if cmd == 0:
+                absent.append('a publisher of ' +
+                              ' or '.join(s.topic_name for s in self._command_subs))
+            if absent:
                 if time.monotonic() >= told:
                     told = time.monotonic() + 10.0
                     self.get_logger().warning(
                         'lockstep: simulated time holds at 0 s until the loop is on the graph '
-                        '(' + ' and '.join(w for w, ok in (
-                            (f'a subscriber of {self.pub_imu.topic_name}',
-                             self.pub_imu.get_subscription_count() > 0),
-                            ('a publisher of ' + ' or '.join(
-                                s.topic_name for s in self._command_subs), cmd > 0)) if not ok)
-                        + ' missing)')
+                        f'({" and ".join(absent)} missing)')
             else:
                 if t_end == math.inf:
                     t_end = time.monotonic() + timeout
