@@ -110,6 +110,29 @@ def test_damping_dissipates_and_vessel_drifts_with_current():
     assert np.allclose(vel_ned, v_c, atol=2e-3)
 
 
+def test_crossflow_closed_form_equals_the_strip_sum():
+    # Fossen (6.118) over the model's strips, summed one by one, against the O(1) form the
+    # model uses: equal to round-off relative to the sum of the terms' magnitudes.
+    v = load_vessel('supply_vessel')
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    cases = [(0.3, 0.0), (0.0, 0.01), (-1.0, 0.0), (0.0, 0.0)]
+    cases += [(rng.normal() * 10 ** rng.uniform(-6, 1), rng.normal() * 10 ** rng.uniform(-8, 0))
+              for _ in range(5000)]
+    for sway, r in cases:
+        w = sway + v._strip_x * r
+        f = np.abs(w) * w
+        Y, N = v._crossflow(sway, r)
+        scale = max(np.abs(f).sum(), 1e-300)
+        worst = max(worst, abs(Y - f.sum()) / scale,
+                    abs(N - (v._strip_x * f).sum()) / (max(np.abs(v._strip_x * f).sum(),
+                                                           1e-300)))
+        # the sign too where the sum is not a cancellation to round-off
+        if abs(f.sum()) > 1e-9 * scale:
+            assert math.copysign(1.0, Y) == math.copysign(1.0, f.sum())
+    assert worst < 1e-13
+
+
 def test_thruster_dynamics_limits_and_lag():
     v = load_vessel()
     lay = v.layout

@@ -206,6 +206,7 @@ class _Structure:
     lb0: np.ndarray | None = None       # -1 and 1 on the thrust columns (read-only)
     ub0: np.ndarray | None = None
     ones: np.ndarray | None = None      # the whitened Hessian's diagonal (read-only)
+    H: np.ndarray | None = None         # diag(ones), for the solvers
 
 
 class ThrustAllocator:
@@ -273,6 +274,14 @@ class ThrustAllocator:
         phi = 2.0 * math.pi * (np.arange(self.polygon_sides) + 0.5) / self.polygon_sides
         self._poly_n = np.column_stack((np.cos(phi), np.sin(phi)))
         self._poly_c = math.cos(math.pi / self.polygon_sides)
+        # Per actuator, in Python floats for the per-call loops (numpy indexing of single
+        # elements costs more than their arithmetic): (min thrust, max thrust,
+        # max thrust * cos(pi / sides) for an azimuth or None), and k of T = k n|n|.
+        self._limits = [(float(lo), float(hi), float(hi) * self._poly_c if azi else None)
+                        for lo, hi, azi in zip(self._min_thrust, self.max_thrust,
+                                               self._is_azi)]
+        self._k_thrust = [t.k_thrust for t in layout.thrusters]
+        self._azimuths = [int(i) for i in np.flatnonzero(self._is_azi)]
         self._cache: dict = {}
         self._cap_cache: dict = {}
         self.tau_scale = np.ones(3)
@@ -308,6 +317,10 @@ class ThrustAllocator:
 
     @staticmethod
     def _tau(tau) -> np.ndarray:
+        if type(tau) is np.ndarray and tau.dtype == np.float64 and tau.shape == (3,):
+            t0, t1, t2 = tau.tolist()
+            if math.isfinite(t0) and math.isfinite(t1) and math.isfinite(t2):
+                return tau
         t = np.asarray(tau, dtype=float)
         if t.shape != (3,):
             raise ValueError(f'tau must be [X, Y, N] (3 values), got shape {t.shape}')
@@ -324,16 +337,21 @@ class ThrustAllocator:
             raise ValueError('previous must have per-actuator thrust and angle arrays') from None
         if T.shape != (self.n,) or a.shape != (self.n,):
             raise ValueError(f'previous thrust and angle must have {self.n} entries')
-        if not (np.isfinite(T).all() and np.isfinite(a).all()):
+        Tl, al = T.tolist(), a.tolist()
+        if not all(map(math.isfinite, Tl + al)):
             raise ValueError('previous thrust and angle must be finite')
-        T = np.clip(T, self._min_thrust, self.max_thrust)
         # Azimuths radially into the inscribed polygon (angle, and so the sector, kept): the
         # polygon's support in direction a is cos(pi/N) / cos(angle to the nearest facet normal).
+        # In floats: the operations of the former array form (clip, mod, cos, minimum).
         sector = 2.0 * math.pi / self.polygon_sides
-        off = np.abs(np.mod(a, sector) - 0.5 * sector)     # normals at (k + 1/2) sector
-        radius = self.max_thrust * self._poly_c / np.cos(off)
-        T = np.where(self._is_azi, np.minimum(T, radius), T)
-        return T, a
+        half = 0.5 * sector
+        for i, (lo, hi, hi_c) in enumerate(self._limits):
+            t = min(max(Tl[i], lo), hi)
+            if hi_c is not None:
+                # normals at (k + 1/2) sector
+                t = min(t, hi_c / math.cos(abs(al[i] % sector - half)))
+            Tl[i] = t
+        return np.array(Tl), a
 
     # ----------------------------------------------------------------- problem set-up
     def _structure(self, failed: np.ndarray) -> _Structure:
@@ -370,6 +388,7 @@ class ThrustAllocator:
         st.A_eq_w, st.poly_A_w = st.A_eq / st.sqrt_h, st.poly_A / st.sqrt_h
         st.A_top = np.vstack((st.A_eq_w, st.poly_A_w))
         st.lb0, st.ub0, st.ones = -np.ones(m), np.ones(m), np.ones(m + 3)
+        st.H = np.diag(st.ones)      # writable: daqp takes no read-only buffer (nor writes it)
         for a in (st.lb0, st.ub0, st.ones):
             a.setflags(write=False)
         self._cache[key] = st
@@ -400,14 +419,15 @@ class ThrustAllocator:
             if dt is None or not (math.isfinite(dt) and dt > 0):
                 raise ValueError(f'dt must be a positive number with previous, got {dt}')
             T, a = prev = self._previous(previous)
+            Tl, al = T.tolist(), a.tolist()
+            thr = self.layout.thrusters
             for i, j in st.fixed:
-                t = self.layout.thrusters[i]
+                t = thr[i]
                 d = t.rate_limit * dt
-                lb[j] = max(-1.0, (T[i] - d) / t.max_thrust)
-                ub[j] = min(1.0, (T[i] + d) / t.max_thrust)
+                lb[j] = max(-1.0, (Tl[i] - d) / t.max_thrust)
+                ub[j] = min(1.0, (Tl[i] + d) / t.max_thrust)
             for i, jx, jy in st.azi:
-                self._azimuth_rows(self.layout.thrusters[i], T[i], a[i], dt, jx, jy, lb, ub,
-                                   extra)
+                self._azimuth_rows(thr[i], Tl[i], al[i], dt, jx, jy, lb, ub, extra)
         # Whitened variables y = sqrt(h) x give the solvers an identity Hessian: with h
         # spanning 1..1e8 (thrust vs slack), quadprog returned suboptimal points otherwise.
         # The stacked [A_eq; A_in] is filled in place (the solver takes it as it is): the
@@ -425,7 +445,7 @@ class ThrustAllocator:
             A[k0 + k, jy] = cy / wl[jy]
             b_in[k0 - 3 + k] = b
         problem = qpmod.QP(st.ones, st.A_eq_w, tau / self.tau_scale, A[3:], b_in,
-                           lb * w[:m], ub * w[:m], A_stack=A)
+                           lb * w[:m], ub * w[:m], A_stack=A, H=st.H)
         return problem, st, mask, prev
 
     def _azimuth_rows(self, t, T_p: float, a_p: float, dt: float, jx: int, jy: int,
@@ -523,8 +543,9 @@ class ThrustAllocator:
         towards the direction of the magnitude-limited optimum, and the QP can use it once it
         points somewhere useful. The thrust (zero) and so tau_achieved are unchanged.
         """
-        idle = [i for i in np.flatnonzero(self._is_azi & ~mask)
-                if res.thrust[i] <= 1e-6 * self.max_thrust[i]]
+        th, failed = res.thrust.tolist(), mask.tolist()
+        idle = [i for i in self._azimuths
+                if not failed[i] and th[i] <= 1e-6 * self._limits[i][1]]
         if not idle:
             return
         try:
@@ -585,14 +606,16 @@ class ThrustAllocator:
         thrust, angle = self.layout.thrust_angle(f, prev_angle)
         if method == 'qp':
             # Solver round-off (~1e-12 relative) must not show as a limit violation.
-            over = np.abs(thrust) > self.max_thrust
-            for i in np.flatnonzero(over):
-                k = self.max_thrust[i] / abs(thrust[i])
-                f[self._cols_of[i]] *= k
-                thrust[i] *= k
-        thrust[mask] = 0.0
-        speed = np.array([t.shaft_speed(T)
-                          for t, T in zip(self.layout.thrusters, thrust.tolist())])
+            for i, (T, (_, hi, _)) in enumerate(zip(thrust.tolist(), self._limits)):
+                if abs(T) > hi:
+                    k = hi / abs(T)
+                    f[self._cols_of[i]] *= k
+                    thrust[i] *= k
+        if mask.any():
+            thrust[mask] = 0.0
+        # Thruster.shaft_speed, n = sign(T) sqrt(|T| / k), with k cached
+        speed = np.array([math.copysign(math.sqrt(abs(T) / k), T)
+                          for k, T in zip(self._k_thrust, thrust.tolist())])
         achieved = self.B @ f
         res = achieved - tau
         rn = self.weighted_residual(res)

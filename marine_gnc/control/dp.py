@@ -35,6 +35,13 @@ from marine_gnc.params import ParamSpec, n_values
 
 
 def _vec3(name: str, x, positive: bool = False, nonneg: bool = False) -> np.ndarray:
+    if (type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (3,)
+            and not (positive or nonneg)):
+        # the common case (a state or reference vector), checked in floats: a fifth of the
+        # cost of the numpy checks below
+        a0, a1, a2 = x.tolist()
+        if math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2):
+            return np.array((a0, a1, a2))
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -400,10 +407,15 @@ class DPLaw:
     def _integrate(self, z: np.ndarray, e: np.ndarray, dt: float, dtau_dz, excess) -> np.ndarray:
         """Integrator step with conditional integration (anti-windup).
 
-        ``dtau_dz`` maps an increment of z (NED) to the change of the BODY command; the step
-        is skipped when it would drive a saturated DOF further beyond its limit.
+        ``dtau_dz`` maps an increment of z (NED) to the change of the BODY command (a matrix,
+        or a function giving it: needed only while a DOF is saturated); the step is skipped
+        when it would drive a saturated DOF further beyond its limit.
         """
         dz = e * dt
+        if not excess.any():
+            return z + dz
+        if callable(dtau_dz):
+            dtau_dz = dtau_dz()
         dtau = dtau_dz @ dz
         if np.any((excess != 0.0) & (np.sign(dtau) == np.sign(excess))):
             return z
@@ -450,7 +462,7 @@ class DPLaw:
         """
         args = self._inputs(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff)
         tau, commit = self._law(*args)
-        if not np.all(np.isfinite(tau)):
+        if not all(math.isfinite(a) for a in np.asarray(tau, dtype=float).tolist()):
             raise ValueError('control law produced a non-finite tau; state kept')
         commit()
         return tau
@@ -563,7 +575,7 @@ class PIDLaw(DPLaw):
         tau = (-R.T @ (self.Kp @ e + self.Ki @ self.z) - self.Kd @ (nu - nu_d)
                + self._feedforward(R, eta_d_dot, eta_d_ddot, bias, tau_wind, tau_ff))
         tau_sat, excess = self._saturate(tau)
-        z_new = self._integrate(self.z, e, dt, -R.T @ self.Ki, excess)
+        z_new = self._integrate(self.z, e, dt, lambda: -R.T @ self.Ki, excess)
         z_new = self._clamp_integral(z_new, self.Ki, self.tau_max)
 
         def commit():

@@ -81,6 +81,7 @@ class ReferenceModel3:
                _vec3('a_max', self.a_max if a_max is None else a_max, positive=True,
                      allow_inf=True))
         self.wn, self.zeta, self.v_max, self.a_max = new
+        self._saturated = bool(np.any(np.isfinite(self.v_max)) or np.any(np.isfinite(self.a_max)))
         self._Phi: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._per_dof_limits()
 
@@ -91,7 +92,7 @@ class ReferenceModel3:
     @property
     def saturated(self) -> bool:
         """True when any velocity or acceleration limit is finite."""
-        return bool(np.any(np.isfinite(self.v_max)) or np.any(np.isfinite(self.a_max)))
+        return self._saturated
 
     def reset(self, eta, eta_dot=None) -> None:
         """Start at rest (or with velocity ``eta_dot``) at ``eta`` with setpoint ``eta``."""
@@ -181,25 +182,22 @@ class ReferenceModel3:
             self._Phi[dt] = (Phi, Gam)
         return self._Phi[dt]
 
-    def _dof_field(self, i: int):
-        """The saturated vector field of the cascade for DOF i, as a function of
-        (r_f, x, v) in Python floats.
+    @staticmethod
+    def _field(rf: float, x: float, v: float, w: float, ww: float, zw2: float, r: float,
+               v_max: float, a_max: float) -> tuple[float, float, float]:
+        """The saturated vector field of the cascade of one DOF at (r_f, x, v), in Python
+        floats.
 
         The same IEEE operations in the same order as the former array form over the three
         DOF (bit for bit); the DOF are decoupled, and a dozen numpy calls on 3-vectors cost
         more than this arithmetic.
         """
-        w, v_max, a_max = float(self.wn[i]), float(self._v_lim[i]), float(self._a_lim[i])
-        ww, zw2, r = w * w, 2.0 * float(self.zeta[i]) * w, float(self._r[i])
-
-        def field(rf: float, x: float, v: float) -> tuple[float, float, float]:
-            v_s = min(max(v, -v_max), v_max)
-            a = min(max(ww * (rf - x) - zw2 * v_s, -a_max), a_max)
-            # At the velocity limit, stop accelerating further outwards (no wind-up of v).
-            if abs(v) >= v_max and (a > 0) - (a < 0) == (v > 0) - (v < 0):
-                a = 0.0
-            return w * (r - rf), v_s, a
-        return field
+        v_s = min(max(v, -v_max), v_max)
+        a = min(max(ww * (rf - x) - zw2 * v_s, -a_max), a_max)
+        # At the velocity limit, stop accelerating further outwards (no wind-up of v).
+        if abs(v) >= v_max and (a > 0) - (a < 0) == (v > 0) - (v < 0):
+            a = 0.0
+        return w * (r - rf), v_s, a
 
     def update(self, r=None, dt: float = 0.1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance by ``dt`` and return (eta_d, eta_d_dot, eta_d_ddot).
@@ -224,18 +222,24 @@ class ReferenceModel3:
             self._a = w * w * (self._rf - self._x) - 2.0 * z * w * self._v
         else:
             h, d6 = 0.5 * dt, dt / 6.0
-            for i in range(3):
-                f = self._dof_field(i)
-                s0 = (float(self._rf[i]), float(self._x[i]), float(self._v[i]))
-                k1 = f(*s0)
-                k2 = f(*(a + h * b for a, b in zip(s0, k1)))
-                k3 = f(*(a + h * b for a, b in zip(s0, k2)))
-                k4 = f(*(a + dt * b for a, b in zip(s0, k3)))
-                rf, x, v = (x0 + d6 * (a + 2.0 * b + 2.0 * e + g)
-                            for x0, a, b, e, g in zip(s0, k1, k2, k3, k4))
-                v = min(max(v, -float(self._v_lim[i])), float(self._v_lim[i]))
-                self._rf[i], self._x[i], self._v[i] = rf, x, v
-                self._a[i] = f(rf, x, v)[2]
+            f = self._field
+            rfs, xs, vs = self._rf.tolist(), self._x.tolist(), self._v.tolist()
+            acc = [0.0, 0.0, 0.0]
+            for i, (w, z, r, vm, am) in enumerate(zip(self.wn.tolist(), self.zeta.tolist(),
+                                                      self._r.tolist(), self._v_lim.tolist(),
+                                                      self._a_lim.tolist())):
+                p = (w, w * w, 2.0 * z * w, r, vm, am)
+                rf0, x0, v0 = rfs[i], xs[i], vs[i]
+                a1, b1, c1 = f(rf0, x0, v0, *p)
+                a2, b2, c2 = f(rf0 + h * a1, x0 + h * b1, v0 + h * c1, *p)
+                a3, b3, c3 = f(rf0 + h * a2, x0 + h * b2, v0 + h * c2, *p)
+                a4, b4, c4 = f(rf0 + dt * a3, x0 + dt * b3, v0 + dt * c3, *p)
+                rf = rf0 + d6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                x = x0 + d6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                v = v0 + d6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+                rfs[i], xs[i], vs[i] = rf, x, min(max(v, -vm), vm)
+                acc[i] = f(rf, x, vs[i], *p)[2]
+            self._rf[:], self._x[:], self._v[:], self._a[:] = rfs, xs, vs, acc
         h = self.heading_index
         if h is not None and abs(self._x[h]) > 2.0 * math.pi:
             # Re-centre the unwrapped heading states by whole turns (keeps them bounded).

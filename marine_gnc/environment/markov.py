@@ -20,9 +20,13 @@ class GaussMarkov:
         self.sigma = sigma
         self.time_constant = time_constant
         self.x = x0
+        self._key: tuple | None = None     # (dt, sigma, T) of the cached a and gain
 
     def step(self, dt: float, rng: np.random.Generator) -> float:
         """Advance by ``dt`` and return the new value."""
-        a = math.exp(-dt / self.time_constant)
-        self.x = a * self.x + self.sigma * math.sqrt(1.0 - a * a) * rng.standard_normal()
+        key = (dt, self.sigma, self.time_constant)
+        if key != self._key:
+            a = math.exp(-dt / self.time_constant)
+            self._key, self._a, self._k = key, a, self.sigma * math.sqrt(1.0 - a * a)
+        self.x = self._a * self.x + self._k * rng.standard_normal()
         return self.x

@@ -58,10 +58,16 @@ class Wind:
 
 def relative_wind_body(v_w_ned: np.ndarray, psi: float, nu: np.ndarray) -> np.ndarray:
     """Velocity of the vessel relative to the air, (u_rw, v_rw) = (u - u_w, v - v_w) in BODY."""
+    return np.array(_relative_wind(v_w_ned, psi, nu))
+
+
+def _relative_wind(v_w_ned, psi: float, nu) -> tuple[float, float]:
+    # in Python floats (the same operations as on numpy scalars, cheaper)
     c, s = math.cos(psi), math.sin(psi)
-    u_w = c * v_w_ned[0] + s * v_w_ned[1]
-    v_w = -s * v_w_ned[0] + c * v_w_ned[1]
-    return np.array([nu[0] - u_w, nu[1] - v_w])
+    wn, we = float(v_w_ned[0]), float(v_w_ned[1])
+    u_w = c * wn + s * we
+    v_w = -s * wn + c * we
+    return float(nu[0]) - u_w, float(nu[1]) - v_w
 
 
 def wind_force(coef, L: float, v_w_ned: np.ndarray, psi: float, nu: np.ndarray) -> np.ndarray:
@@ -80,7 +86,7 @@ def wind_force(coef, L: float, v_w_ned: np.ndarray, psi: float, nu: np.ndarray) 
     nu : numpy.ndarray
         Body velocity [u, v, r].
     """
-    u_rw, v_rw = relative_wind_body(v_w_ned, psi, nu)
+    u_rw, v_rw = _relative_wind(v_w_ned, psi, nu)
     V2 = u_rw * u_rw + v_rw * v_rw
     if V2 == 0.0:
         return np.zeros(3)

@@ -16,7 +16,6 @@ import math
 import numpy as np
 
 from marine_gnc.config import Section
-from marine_gnc.kinematics import ssa
 
 TYPES = ('tunnel', 'azimuth', 'main')
 
@@ -107,6 +106,8 @@ class ThrusterLayout:
         self._single_cols = [(i, col[(i, 'y' if t.kind == 'tunnel' else 'x')])
                              for i, t in enumerate(self.thrusters) if t.kind != 'azimuth']
         self._B_ext.setflags(write=False)
+        self._ext_cols = [(i, 0 if self.thrusters[i].kind != 'azimuth' else
+                           (1 if axis == 'x' else 2)) for i, axis in self.columns]
 
     @property
     def names(self) -> list[str]:
@@ -130,14 +131,12 @@ class ThrusterLayout:
 
     def ext_from_thrust_angle(self, thrust: np.ndarray, angle: np.ndarray) -> np.ndarray:
         """Extended thrust f of per-actuator thrusts (N) and angles (rad)."""
-        f = np.zeros(self.n_ext)
-        for j, (i, axis) in enumerate(self.columns):
-            t = self.thrusters[i]
-            if t.kind == 'azimuth':
-                f[j] = thrust[i] * (math.cos(angle[i]) if axis == 'x' else math.sin(angle[i]))
-            else:
-                f[j] = thrust[i]
-        return f
+        T = np.asarray(thrust, dtype=float).tolist()
+        a = np.asarray(angle, dtype=float).tolist()
+        # per column: actuator, 0 = along its axis, 1 = cos (azimuth x), 2 = sin (azimuth y)
+        return np.array([T[i] if c == 0 else
+                         T[i] * (math.cos(a[i]) if c == 1 else math.sin(a[i]))
+                         for i, c in self._ext_cols])
 
     def thrust_angle(self, f: np.ndarray, previous_angle: np.ndarray | None = None):
         """Per-actuator thrust (N) and angle (rad) of an extended thrust vector.
@@ -223,31 +222,34 @@ class ThrusterDynamics:
 
     def step(self, thrust_cmd: np.ndarray, angle_cmd: np.ndarray, dt: float) -> None:
         """Advance the actuator states by ``dt`` seconds towards the commands."""
-        decay = self._decay.get(dt)
-        if decay is None:
+        per = self._decay.get(dt)
+        if per is None:
             if len(self._decay) > 8:
                 self._decay.clear()
-            decay = self._decay[dt] = [math.exp(-dt / t.time_constant)
-                                       for t in self.layout.thrusters]
+            # (min, max, decay exp(-dt/T), rate step, slew step or None) per actuator
+            per = self._decay[dt] = [
+                (t.min_thrust, t.max_thrust, math.exp(-dt / t.time_constant),
+                 t.rate_limit * dt, t.max_angle_rate * dt if t.kind == 'azimuth' else None)
+                for t in self.layout.thrusters]
         # Python floats in the loop: per-element numpy indexing costs more than the arithmetic.
         cmds = np.asarray(thrust_cmd, dtype=float).tolist()
         angle_cmds = np.asarray(angle_cmd, dtype=float).tolist()
         thrust, angle = self.thrust.tolist(), self.angle.tolist()
         failed = self.failed.tolist()
-        for i, t in enumerate(self.layout.thrusters):
+        pi, two_pi = math.pi, 2.0 * math.pi
+        for i, (lo, hi, decay, lim, lim_a) in enumerate(per):
             if failed[i]:
                 thrust[i] = 0.0
                 continue
-            cmd = min(max(cmds[i], t.min_thrust), t.max_thrust)
+            cmd = min(max(cmds[i], lo), hi)
             # Exact first-order response over dt, then the rate limit.
-            target = cmd + (thrust[i] - cmd) * decay[i]
-            d = target - thrust[i]
-            lim = t.rate_limit * dt
-            thrust[i] += min(max(d, -lim), lim)
-            if t.kind == 'azimuth':
-                da = ssa(angle_cmds[i] - angle[i])
-                lim_a = t.max_angle_rate * dt
-                angle[i] = ssa(angle[i] + min(max(da, -lim_a), lim_a))
+            T = thrust[i]
+            target = cmd + (T - cmd) * decay
+            thrust[i] = T + min(max(target - T, -lim), lim)
+            if lim_a is not None:
+                # ssa (kinematics) written out: the same float operations
+                da = (angle_cmds[i] - angle[i] + pi) % two_pi - pi
+                angle[i] = (angle[i] + min(max(da, -lim_a), lim_a) + pi) % two_pi - pi
         self.thrust[:] = thrust
         self.angle[:] = angle
 

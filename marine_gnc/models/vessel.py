@@ -13,6 +13,7 @@ Pure numpy.
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 import math
 from pathlib import Path
@@ -104,6 +105,14 @@ class VesselModel:
         self._k_surge = 0.5 * self.rho * S * self.surge_cd
         self._k_cross = 0.5 * self.rho * self.T * self.crossflow_cd * self._strip_dx
         self._xs = tuple(float(a) for a in self._strip_x)
+        # Power sums of the strip positions below / from strip k (k = 0..n), for the closed
+        # form of the strip sum in _damping.
+        xp = [np.concatenate(([0.0], np.cumsum(self._strip_x ** p))).tolist()
+              for p in (1, 2, 3)]
+        xq = [np.concatenate((np.cumsum((self._strip_x ** p)[::-1])[::-1], [0.0])).tolist()
+              for p in (1, 2, 3)]
+        self._below = [(float(k), xp[0][k], xp[1][k], xp[2][k]) for k in range(n + 1)]
+        self._above = [(float(n - k), xq[0][k], xq[1][k], xq[2][k]) for k in range(n + 1)]
 
     @property
     def D(self) -> np.ndarray:
@@ -121,16 +130,35 @@ class VesselModel:
 
     def _damping(self, u: float, v: float, r: float) -> tuple[float, float, float]:
         # Cross-flow drag by strip theory over 20 strips (Fossen (6.118)), then linear D.
-        Y = N = 0.0
-        for x in self._xs:
-            w = v + x * r
-            f = abs(w) * w
-            Y += f
-            N += x * f
+        Y, N = self._crossflow(v, r)
         d = self._d_lin
         return (d[0] * u + d[1] * v + d[2] * r + self._k_surge * abs(u) * u,
                 d[3] * u + d[4] * v + d[5] * r + self._k_cross * Y,
                 d[6] * u + d[7] * v + d[8] * r + self._k_cross * N)
+
+    def _crossflow(self, v: float, r: float) -> tuple[float, float]:
+        """sum_i |w_i| w_i and sum_i x_i |w_i| w_i over the strips, w_i = v + x_i r.
+
+        The same strip sum in closed form: w_i has one sign on each side of x* = -v / r, so
+        each side is +-(k v^2 + 2 v r S1 + r^2 S2) (and with S1, S2, S3 for the moment) of the
+        power sums S_p of its strips' positions. O(1) instead of a loop over the strips (a
+        fifth of the cost; equal to the loop to round-off, ``test_vessel_model``).
+        """
+        if r == 0.0:
+            f = abs(v) * v
+            n, s1 = self._above[0][:2]
+            return n * f, s1 * f
+        k = bisect.bisect_left(self._xs, -v / r)
+        vv, vr2, rr = v * v, 2.0 * v * r, r * r
+        n0, a1, a2, a3 = self._below[k]
+        n1, b1, b2, b3 = self._above[k]
+        lo_y = n0 * vv + vr2 * a1 + rr * a2
+        lo_n = a1 * vv + vr2 * a2 + rr * a3
+        hi_y = n1 * vv + vr2 * b1 + rr * b2
+        hi_n = b1 * vv + vr2 * b2 + rr * b3
+        if r > 0.0:           # w >= 0 from x* on
+            return hi_y - lo_y, hi_n - lo_n
+        return lo_y - hi_y, lo_n - hi_n
 
     def _rhs(self, psi: float, u: float, v: float, r: float, tau: tuple,
              v_c: tuple) -> tuple:
@@ -175,8 +203,8 @@ class VesselModel:
     def step(self, x: np.ndarray, tau: np.ndarray, v_c: np.ndarray, dt: float) -> np.ndarray:
         """Fixed-step RK4 with tau and current held over the step (classical, as :func:`rk4`,
         here on floats)."""
-        n, e, p, u, v, r = (float(a) for a in x)
-        tau = tuple(float(a) for a in tau)
+        n, e, p, u, v, r = np.asarray(x, dtype=float).tolist()
+        tau = tuple(np.asarray(tau, dtype=float).tolist())
         v_c = (float(v_c[0]), float(v_c[1]))
         f, h = self._rhs, 0.5 * dt
         k1 = f(p, u, v, r, tau, v_c)

@@ -138,7 +138,7 @@ class Plant:
         self.current.step(dt, self.rng_env)
         self.wind.step(dt, self.rng_env)
         self.waves.step(self.rng_env)
-        psi, nu = self.x[2], self.x[3:]
+        psi, nu = float(self.x[2]), self.x[3:]
         self.tau_env = (wind_force(self.vessel.wind, self.vessel.L, self.wind.velocity_ned,
                                    psi, nu)
                         + wave_drift_force(self.env.wave_hs, self.env.wave_direction_from, psi,
