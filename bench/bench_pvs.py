@@ -1,11 +1,13 @@
 """Benchmark: the in-process DP loop and the plant against PythonVehicleSimulator (not a test).
 
     .venv/bin/python bench/bench_pvs.py [--pvs DIR] [--baseline REV] [--reps 7] [--seconds 60]
+                                        [--no-fetch]
 
 Candidates, each in its own subprocess (so that two versions of ``marine_gnc`` can be
 compared), run round-robin ``--reps`` times (interleaved: a load change hits every candidate
-alike) and timed in CPU time (``time.process_time``) per simulated second; the min and the
-median over the repetitions are printed, with the numpy version.
+alike) and timed in CPU time (``time.process_time``) per simulated second, each with a
+single-threaded BLAS (``ONE_BLAS_THREAD``); the min and the median over the repetitions are
+printed, with the numpy version.
 
 - ``pvs``: PythonVehicleSimulator's (PVS, Fossen's own Python simulator) supply vessel in
   ``DPcontrol`` mode, its ``mainLoop.simulate`` loop without the logging (the loop appends a
@@ -16,12 +18,14 @@ median over the repetitions are printed, with the numpy version.
   cross-flow drag, thruster dynamics, current, wind, waves), and at 10 Hz the reference model,
   the ``pid`` law and the QP allocation with rate limits.
 - ``plant``: ``Plant.step`` alone.
-- ``loop@REV``, ``plant@REV``: the same on the code of git revision ``--baseline`` (the
-  figure "today" of issue 17), exported with ``git archive`` to a scratch folder.
+- ``loop@REV``, ``plant@REV``: the same on the code of git revision ``--baseline`` (default
+  ``BEFORE_ISSUE_17``, the figure "today" of issue 17), exported with ``git archive`` to a
+  scratch folder.
 
 PVS is not a dependency and is not in the repository: give its checkout with ``--pvs``
 (the folder holding ``python_vehicle_simulator``, e.g. ``PythonVehicleSimulator/src``) or
-``PVS_PATH``; without it the PVS rows are left out.
+``PVS_PATH``; without either the benchmark clones it (``git clone --depth 1``) into the temp
+folder and keeps it there; where that is not possible the PVS rows are left out, saying why.
 """
 
 from __future__ import annotations
@@ -37,6 +41,14 @@ import tempfile
 import time
 
 REPO = Path(__file__).resolve().parent.parent
+PVS_REPO = 'https://github.com/cybergalactic/PythonVehicleSimulator'
+#: the code before issue 17, the "today" of its acceptance figures
+BEFORE_ISSUE_17 = 'c15b663'
+#: Every candidate runs with a single-threaded BLAS: the loops' matrices are 3 x 3 to 15 x 15,
+#: and a BLAS thread pool that a set-up product (the allocator's capability LP, expm) woke
+#: keeps spinning into the timed loop for up to a second, which process CPU time counts
+#: (measured: 4 ms bursts in the first 60 simulated seconds of a fresh process).
+ONE_BLAS_THREAD = {'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1'}
 
 
 def _pvs_loop(seconds: float, dt: float) -> float:
@@ -98,20 +110,52 @@ def worker(kind: str, seconds: float, dt: float) -> None:
     print(json.dumps({'cpu': cpu}))
 
 
-def _export(rev: str) -> Path:
-    out = Path(tempfile.mkdtemp(prefix='bench_pvs_'))
+def _export(rev: str) -> Path | None:
+    """The package at git revision ``rev`` in a scratch folder (None: not in this clone)."""
     arch = subprocess.run(['git', '-C', str(REPO), 'archive', rev, 'marine_gnc', 'config'],
-                          check=True, capture_output=True).stdout
-    subprocess.run(['tar', '-x', '-C', str(out)], input=arch, check=True)
+                          capture_output=True)
+    if arch.returncode:
+        print(f'rows @{rev} left out: git archive {rev} failed '
+              f'({arch.stderr.decode().strip().splitlines()[-1:]}; a shallow clone?)')
+        return None
+    out = Path(tempfile.mkdtemp(prefix='bench_pvs_'))
+    subprocess.run(['tar', '-x', '-C', str(out)], input=arch.stdout, check=True)
     return out
+
+
+def _pvs(path: str, fetch: bool) -> Path | None:
+    """PVS's ``src`` folder: the one given, else a shallow clone in the temp folder (kept
+    there for the next run; never in the repository). None: not to be had."""
+    if path:
+        if not (Path(path) / 'python_vehicle_simulator').is_dir():
+            sys.exit(f'--pvs {path}: no python_vehicle_simulator folder there')
+        return Path(path)
+    dest = Path(tempfile.gettempdir()) / 'bench_pvs_PythonVehicleSimulator'
+    if (dest / 'src' / 'python_vehicle_simulator').is_dir():
+        return dest / 'src'
+    why = 'fetching switched off (--no-fetch)'
+    if fetch:
+        try:
+            r = subprocess.run(['git', 'clone', '--quiet', '--depth', '1', PVS_REPO, str(dest)],
+                               capture_output=True, text=True, timeout=300)
+            if r.returncode == 0:
+                return dest / 'src'
+            why = f'git clone {PVS_REPO} failed: {r.stderr.strip().splitlines()[-1:]}'
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            why = f'git clone {PVS_REPO}: {exc}'
+    print(f'PVS rows left out ({why}); give a checkout of its src/ with --pvs DIR or PVS_PATH')
+    return None
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--pvs', default=os.environ.get('PVS_PATH', ''),
                     help='folder holding python_vehicle_simulator (PVS src/)')
-    ap.add_argument('--baseline', default='',
-                    help='git revision to compare "today" against (e.g. c15b663)')
+    ap.add_argument('--baseline', default=BEFORE_ISSUE_17,
+                    help='git revision to compare against ("" for none; default: the code '
+                         'before issue 17)')
+    ap.add_argument('--no-fetch', action='store_true',
+                    help='without --pvs, do not clone PVS into the temp folder')
     ap.add_argument('--reps', type=int, default=7)
     ap.add_argument('--seconds', type=float, default=60.0, help='simulated s per run')
     ap.add_argument('--dt', type=float, nargs='+', default=[0.05, 0.02])
@@ -123,22 +167,23 @@ def main() -> None:
     import numpy
     roots = {'': REPO}
     if args.baseline:
-        roots['@' + args.baseline] = _export(args.baseline)
+        old = _export(args.baseline)
+        if old is not None:
+            roots['@' + args.baseline] = old
     cands = []
-    if args.pvs and (Path(args.pvs) / 'python_vehicle_simulator').is_dir():
-        cands.append(('pvs', 'pvs', Path(args.pvs)))
-    elif args.pvs:
-        sys.exit(f'--pvs {args.pvs}: no python_vehicle_simulator folder there')
+    pvs = _pvs(args.pvs, not args.no_fetch)
+    if pvs is not None:
+        cands.append(('pvs', 'pvs', pvs))
     for tag, root in roots.items():
         cands += [(f'loop{tag}', 'loop', root), (f'plant{tag}', 'plant', root)]
     print(f'numpy {numpy.__version__}, python {sys.version.split()[0]}, '
           f'{os.cpu_count()} CPUs; {args.seconds:.0f} s simulated per run, '
-          f'{args.reps} interleaved repetitions, CPU time')
+          f'{args.reps} interleaved repetitions, CPU time, BLAS single-threaded')
     for dt in args.dt:
         cpu = {name: [] for name, _, _ in cands}
         for _ in range(args.reps):
             for name, kind, root in cands:
-                env = dict(os.environ, PYTHONPATH=str(root))
+                env = dict(os.environ, PYTHONPATH=str(root), **ONE_BLAS_THREAD)
                 out = subprocess.run(
                     [sys.executable, str(Path(__file__).resolve()), '--worker', kind,
                      '--seconds', str(args.seconds), '--dt', str(dt)],

@@ -41,6 +41,10 @@ class Current:
     @property
     def velocity_ned(self) -> np.ndarray:
         """Water velocity [V_N, V_E] (m/s, the direction the water moves to)."""
+        return np.array(self.velocity())
+
+    def velocity(self) -> tuple[float, float]:
+        """:attr:`velocity_ned` as two floats."""
         v = max(self.speed + self._dv.x, 0.0)
         beta_c = self.direction_from + self._dbeta.x + math.pi
-        return np.array([v * math.cos(beta_c), v * math.sin(beta_c)])
+        return v * math.cos(beta_c), v * math.sin(beta_c)

@@ -74,6 +74,7 @@ class WaveMotion:
         Qd = 0.5 * (Qd + Qd.T)
         self.Ld = np.linalg.cholesky(Qd + 1e-18 * np.eye(2))
         self.Kw = self.sigma * math.sqrt(4.0 * lam * w0)
+        self._floats = (self.Ad.ravel().tolist(), self.Ld.ravel().tolist(), self.Kw.tolist())
 
     def set_sea_state(self, Hs: float, Tp: float) -> None:
         """Change Hs and Tp live; the WF state is kept so the motion stays continuous."""
@@ -84,9 +85,24 @@ class WaveMotion:
 
     def step(self, rng: np.random.Generator) -> np.ndarray:
         """Advance one step ``dt`` and return eta_w."""
-        noise = rng.standard_normal((3, 2)) @ self.Ld.T
-        self.x = self.x @ self.Ad.T + noise * self.Kw[:, None]
+        self.step_floats(rng)
         return self.eta_w
+
+    def step_floats(self, rng: np.random.Generator) -> None:
+        """Advance one step: x_i <- Ad x_i + Kw_i Ld n_i per DOF i, n_i ~ N(0, I_2).
+
+        In Python floats (a dozen numpy calls on 2-vectors cost more than the arithmetic);
+        the same draws in the same order as ``rng.standard_normal((3, 2))``.
+        """
+        (a00, a01, a10, a11), (l00, l01, l10, l11), kw = self._floats
+        n = rng.standard_normal(6).tolist()
+        x = self.x.tolist()
+        for i, k in enumerate(kw):
+            n0, n1 = n[2 * i], n[2 * i + 1]
+            x0, x1 = x[i]
+            x[i] = (a00 * x0 + a01 * x1 + (n0 * l00 + n1 * l01) * k,
+                    a10 * x0 + a11 * x1 + (n0 * l10 + n1 * l11) * k)
+        self.x = np.array(x)
 
     @property
     def eta_w(self) -> np.ndarray:
@@ -108,7 +124,13 @@ def wave_drift_force(Hs: float, direction_from: float, psi: float,
     propagation direction; no yaw moment. It is part of the slowly varying bias b of (13.152)
     that the observer must estimate.
     """
+    return np.array(wave_drift_force_floats(Hs, direction_from, psi, coefficient))
+
+
+def wave_drift_force_floats(Hs: float, direction_from: float, psi: float,
+                            coefficient: float = 2000.0) -> tuple[float, float, float]:
+    """:func:`wave_drift_force` as three floats."""
     beta = direction_from + math.pi            # direction the waves travel to
     F = coefficient * Hs * Hs
     rel = beta - psi
-    return np.array([F * math.cos(rel), F * math.sin(rel), 0.0])
+    return F * math.cos(rel), F * math.sin(rel), 0.0

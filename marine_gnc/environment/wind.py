@@ -51,9 +51,13 @@ class Wind:
     @property
     def velocity_ned(self) -> np.ndarray:
         """Air velocity [V_N, V_E] (m/s, the direction the air moves to)."""
+        return np.array(self.velocity())
+
+    def velocity(self) -> tuple[float, float]:
+        """:attr:`velocity_ned` as two floats."""
         v = max(self.speed + self._dmean.x + self._gust.x, 0.0)
         beta = self.direction_from + self._ddir.x + math.pi
-        return np.array([v * math.cos(beta), v * math.sin(beta)])
+        return v * math.cos(beta), v * math.sin(beta)
 
 
 def relative_wind_body(v_w_ned: np.ndarray, psi: float, nu: np.ndarray) -> np.ndarray:
@@ -86,14 +90,17 @@ def wind_force(coef, L: float, v_w_ned: np.ndarray, psi: float, nu: np.ndarray) 
     nu : numpy.ndarray
         Body velocity [u, v, r].
     """
+    return np.array(wind_force_floats(coef, L, v_w_ned, psi, nu))
+
+
+def wind_force_floats(coef, L: float, v_w_ned, psi: float, nu) -> tuple[float, float, float]:
+    """:func:`wind_force` as three floats."""
     u_rw, v_rw = _relative_wind(v_w_ned, psi, nu)
     V2 = u_rw * u_rw + v_rw * v_rw
     if V2 == 0.0:
-        return np.zeros(3)
+        return 0.0, 0.0, 0.0
     gamma = -math.atan2(v_rw, u_rw)
     q = 0.5 * coef.rho_air * V2
-    return np.array([
-        -coef.c_x * math.cos(gamma) * q * coef.A_F,
-        coef.c_y * math.sin(gamma) * q * coef.A_L,
-        coef.c_n * math.sin(2.0 * gamma) * q * coef.A_L * L,
-    ])
+    return (-coef.c_x * math.cos(gamma) * q * coef.A_F,
+            coef.c_y * math.sin(gamma) * q * coef.A_L,
+            coef.c_n * math.sin(2.0 * gamma) * q * coef.A_L * L)

@@ -158,8 +158,33 @@ class ThrusterLayout:
         return thrust, angle
 
     def tau(self, thrust: np.ndarray, angle: np.ndarray) -> np.ndarray:
-        """Generalized force [X, Y, N] of per-actuator thrusts and angles."""
-        return self._B_ext @ self.ext_from_thrust_angle(thrust, angle)
+        """Generalized force [X, Y, N] = B_ext f of per-actuator thrusts and angles."""
+        return np.array(self.tau_floats(np.asarray(thrust, dtype=float).tolist(),
+                                        np.asarray(angle, dtype=float).tolist()))
+
+    def tau_floats(self, thrust: list, angle: list) -> tuple[float, float, float]:
+        """:meth:`tau` on lists of floats, summed actuator by actuator in Python floats (the
+        plant calls it every step: a 3 x n matrix product in numpy costs more)."""
+        X = Y = N = 0.0
+        for i, c in self._ext_cols:
+            T = thrust[i]
+            t = self.thrusters[i]
+            if c == 0:
+                if t.kind == 'tunnel':          # B column (0, 1, x)
+                    Y += T
+                    N += t.x * T
+                else:                           # (1, 0, -y)
+                    X += T
+                    N += -t.y * T
+            elif c == 1:
+                Fx = T * math.cos(angle[i])
+                X += Fx
+                N += -t.y * Fx
+            else:
+                Fy = T * math.sin(angle[i])
+                Y += Fy
+                N += t.x * Fy
+        return X, Y, N
 
     def index(self, name: str) -> int:
         """Index of the actuator called ``name`` (KeyError if none)."""
@@ -256,3 +281,7 @@ class ThrusterDynamics:
     def tau(self) -> np.ndarray:
         """Generalized force [X, Y, N] produced now."""
         return self.layout.tau(self.thrust, self.angle)
+
+    def tau_floats(self) -> tuple[float, float, float]:
+        """:meth:`tau` as three floats."""
+        return self.layout.tau_floats(self.thrust.tolist(), self.angle.tolist())

@@ -203,17 +203,21 @@ class VesselModel:
     def step(self, x: np.ndarray, tau: np.ndarray, v_c: np.ndarray, dt: float) -> np.ndarray:
         """Fixed-step RK4 with tau and current held over the step (classical, as :func:`rk4`,
         here on floats)."""
-        n, e, p, u, v, r = np.asarray(x, dtype=float).tolist()
-        tau = tuple(np.asarray(tau, dtype=float).tolist())
-        v_c = (float(v_c[0]), float(v_c[1]))
+        return np.array(self.step_floats(np.asarray(x, dtype=float).tolist(),
+                                         tuple(np.asarray(tau, dtype=float).tolist()),
+                                         (float(v_c[0]), float(v_c[1])), dt))
+
+    def step_floats(self, x: list, tau: tuple, v_c: tuple, dt: float) -> list:
+        """:meth:`step` on Python floats: x (6), tau (3) and v_c (2) in, x (6) out."""
+        n, e, p, u, v, r = x
         f, h = self._rhs, 0.5 * dt
         k1 = f(p, u, v, r, tau, v_c)
         k2 = f(p + h * k1[2], u + h * k1[3], v + h * k1[4], r + h * k1[5], tau, v_c)
         k3 = f(p + h * k2[2], u + h * k2[3], v + h * k2[4], r + h * k2[5], tau, v_c)
         k4 = f(p + dt * k3[2], u + dt * k3[3], v + dt * k3[4], r + dt * k3[5], tau, v_c)
         d6 = dt / 6.0
-        return np.array([x0 + d6 * (a + 2.0 * b + 2.0 * c + d)
-                         for x0, a, b, c, d in zip((n, e, p, u, v, r), k1, k2, k3, k4)])
+        return [x0 + d6 * (a + 2.0 * b + 2.0 * c + d)
+                for x0, a, b, c, d in zip((n, e, p, u, v, r), k1, k2, k3, k4)]
 
 
 def supply_matrices(M_bis: np.ndarray, D_bis: np.ndarray, m: float, L: float,

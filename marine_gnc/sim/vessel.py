@@ -12,8 +12,9 @@ import math
 
 import numpy as np
 
-from marine_gnc.environment import Current, WaveMotion, Wind, wave_drift_force, wind_force
-from marine_gnc.environment.wind import relative_wind_body
+from marine_gnc.environment import Current, WaveMotion, Wind
+from marine_gnc.environment.waves import wave_drift_force_floats
+from marine_gnc.environment.wind import relative_wind_body, wind_force_floats
 from marine_gnc.kinematics import Rz
 from marine_gnc.models.thrusters import ThrusterDynamics
 from marine_gnc.models.vessel import VesselModel
@@ -134,20 +135,27 @@ class Plant:
 
     def step(self) -> None:
         """Advance the plant by one step dt."""
+        # In Python floats from the environment to the state: on 2- and 3-vectors every numpy
+        # call costs more than its arithmetic (bench/bench_pvs.py).
         dt = self.dt
         self.current.step(dt, self.rng_env)
         self.wind.step(dt, self.rng_env)
-        self.waves.step(self.rng_env)
-        psi, nu = float(self.x[2]), self.x[3:]
-        self.tau_env = (wind_force(self.vessel.wind, self.vessel.L, self.wind.velocity_ned,
-                                   psi, nu)
-                        + wave_drift_force(self.env.wave_hs, self.env.wave_direction_from, psi,
-                                           self.env.wave_drift_coefficient))
-        tau = self.tau_actuators + self.tau_env
-        v_c = self.current.velocity_ned
-        x_new = self.vessel.step(self.x, tau, v_c, dt)
-        self.nu_dot = (x_new[3:] - self.x[3:]) / dt
-        self.x = x_new
+        self.waves.step_floats(self.rng_env)
+        x = self.x.tolist()
+        psi = x[2]
+        wX, wY, wN = wind_force_floats(self.vessel.wind, self.vessel.L, self.wind.velocity(),
+                                       psi, x[3:])
+        dX, dY, dN = wave_drift_force_floats(self.env.wave_hs, self.env.wave_direction_from,
+                                             psi, self.env.wave_drift_coefficient)
+        te = (wX + dX, wY + dY, wN + dN)
+        self.tau_env = np.array(te)
+        ta = (self.thrusters.tau_floats() if self.tau_ideal is None
+              else np.asarray(self.tau_ideal, dtype=float).tolist())
+        tau = (ta[0] + te[0], ta[1] + te[1], ta[2] + te[2])
+        x_new = self.vessel.step_floats(x, tau, self.current.velocity(), dt)
+        self.nu_dot = np.array([(x_new[3] - x[3]) / dt, (x_new[4] - x[4]) / dt,
+                                (x_new[5] - x[5]) / dt])
+        self.x = np.array(x_new)
         if self.tau_ideal is None:
             self.thrusters.step(self.thrust_cmd, self.angle_cmd, dt)
         self.t += dt
