@@ -26,7 +26,7 @@ help:
 	@echo 'make demo    run the DP demo scenario (plot and summary in runs/dp_demo)'
 	@echo 'make test    flake8 + pytest (the whole suite, what CI runs)'
 	@echo 'make check   flake8 + the fast tests (not marked slow), about 3 minutes'
-	@echo 'make bench   run every bench/bench_*.py'
+	@echo 'make bench   run every bench/bench_*.py (about 30 min; PVS_PATH: a PythonVehicleSimulator src/)'
 	@echo 'make build   colcon build into build/ install/ (log/) with the venv colcon'
 	@echo 'make clean   remove build/ install/ log/ runs/ caches (distclean: also $(VENV))'
 
