@@ -115,8 +115,8 @@ def _export(rev: str) -> Path | None:
     arch = subprocess.run(['git', '-C', str(REPO), 'archive', rev, 'marine_gnc', 'config'],
                           capture_output=True)
     if arch.returncode:
-        print(f'rows @{rev} left out: git archive {rev} failed '
-              f'({arch.stderr.decode().strip().splitlines()[-1:]}; a shallow clone?)')
+        err = (arch.stderr.decode().strip().splitlines() or [''])[-1]
+        print(f'rows @{rev} left out: git archive {rev} failed ({err}); not in this clone?')
         return None
     out = Path(tempfile.mkdtemp(prefix='bench_pvs_'))
     subprocess.run(['tar', '-x', '-C', str(out)], input=arch.stdout, check=True)
@@ -140,7 +140,7 @@ def _pvs(path: str, fetch: bool) -> Path | None:
                                capture_output=True, text=True, timeout=300)
             if r.returncode == 0:
                 return dest / 'src'
-            why = f'git clone {PVS_REPO} failed: {r.stderr.strip().splitlines()[-1:]}'
+            why = f'git clone failed: {(r.stderr.strip().splitlines() or [""])[-1]}'
         except (OSError, subprocess.TimeoutExpired) as exc:
             why = f'git clone {PVS_REPO}: {exc}'
     print(f'PVS rows left out ({why}); give a checkout of its src/ with --pvs DIR or PVS_PATH')
