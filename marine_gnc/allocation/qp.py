@@ -27,25 +27,6 @@ SOLVERS = ('daqp', 'quadprog', 'scipy')
 
 #: What daqp takes as "no bound".
 _DAQP_INF = 1e30
-#: -_DAQP_INF repeated, the lower bounds of the inequality rows (read-only, grown on demand)
-_NO_BOUND = np.full(64, -_DAQP_INF)
-_NO_BOUND.setflags(write=False)
-_ZEROS: dict[int, np.ndarray] = {}
-
-
-def _grow_no_bound(n: int) -> None:
-    global _NO_BOUND
-    _NO_BOUND = np.full(2 * n, -_DAQP_INF)
-    _NO_BOUND.setflags(write=False)
-
-
-def _zeros(n: int) -> np.ndarray:
-    """A zero vector of length n, the linear cost term of these QPs (writable, as daqp
-    requires, and never written: daqp reads it)."""
-    z = _ZEROS.get(n)
-    if z is None:
-        z = _ZEROS[n] = np.zeros(n)
-    return z
 
 
 class QPError(RuntimeError):
@@ -89,15 +70,12 @@ def solve_daqp(qp: QP, tol: float = 1e-10) -> np.ndarray:
     m_eq, m_in = qp.b_eq.size, qp.b_in.size
     A = np.vstack((qp.A_eq, qp.A_in)) if qp.A_stack is None else qp.A_stack
     bu = np.concatenate((qp.ub, qp.b_eq, qp.b_in))
-    if _NO_BOUND.size < m_in:
-        _grow_no_bound(m_in)
-    bl = np.concatenate((qp.lb, qp.b_eq, _NO_BOUND[:m_in]))
+    bl = np.concatenate((qp.lb, qp.b_eq, np.full(m_in, -_DAQP_INF)))
     # a new sense array each call: daqp marks its active set in it (a warm start if reused)
     sense = np.zeros(nb + m_eq + m_in, dtype=np.int32)
     sense[nb:nb + m_eq] = 5
-    H = np.diag(qp.h) if qp.H is None else qp.H
-    # (daqp reads H, f and the bounds without writing them; only sense is its workspace)
-    x, _, flag, _ = daqp.solve(H, _zeros(qp.n), A, bu, bl, sense, primal_tol=tol)
+    H = np.diag(qp.h) if qp.H is None else qp.H       # daqp reads H, does not write it
+    x, _, flag, _ = daqp.solve(H, np.zeros(qp.n), A, bu, bl, sense, primal_tol=tol)
     if flag not in (1, 2):
         raise QPError(f'daqp exit flag {flag}')
     return np.asarray(x, dtype=float)

@@ -276,11 +276,10 @@ class ThrustAllocator:
         self._poly_c = math.cos(math.pi / self.polygon_sides)
         # Per actuator, in Python floats for the per-call loops (numpy indexing of single
         # elements costs more than their arithmetic): (min thrust, max thrust,
-        # max thrust * cos(pi / sides) for an azimuth or None), and k of T = k n|n|.
+        # max thrust * cos(pi / sides) for an azimuth or None).
         self._limits = [(float(lo), float(hi), float(hi) * self._poly_c if azi else None)
                         for lo, hi, azi in zip(self._min_thrust, self.max_thrust,
                                                self._is_azi)]
-        self._k_thrust = [t.k_thrust for t in layout.thrusters]
         self._azimuths = [int(i) for i in np.flatnonzero(self._is_azi)]
         self._cache: dict = {}
         self._cap_cache: dict = {}
@@ -613,9 +612,8 @@ class ThrustAllocator:
                     thrust[i] *= k
         if mask.any():
             thrust[mask] = 0.0
-        # Thruster.shaft_speed, n = sign(T) sqrt(|T| / k), with k cached
-        speed = np.array([math.copysign(math.sqrt(abs(T) / k), T)
-                          for k, T in zip(self._k_thrust, thrust.tolist())])
+        speed = np.array([t.shaft_speed(T)
+                          for t, T in zip(self.layout.thrusters, thrust.tolist())])
         achieved = self.B @ f
         res = achieved - tau
         rn = self.weighted_residual(res)

@@ -407,15 +407,12 @@ class DPLaw:
     def _integrate(self, z: np.ndarray, e: np.ndarray, dt: float, dtau_dz, excess) -> np.ndarray:
         """Integrator step with conditional integration (anti-windup).
 
-        ``dtau_dz`` maps an increment of z (NED) to the change of the BODY command (a matrix,
-        or a function giving it: needed only while a DOF is saturated); the step is skipped
-        when it would drive a saturated DOF further beyond its limit.
+        ``dtau_dz`` maps an increment of z (NED) to the change of the BODY command; the step
+        is skipped when it would drive a saturated DOF further beyond its limit.
         """
         dz = e * dt
         if not excess.any():
             return z + dz
-        if callable(dtau_dz):
-            dtau_dz = dtau_dz()
         dtau = dtau_dz @ dz
         if np.any((excess != 0.0) & (np.sign(dtau) == np.sign(excess))):
             return z
@@ -568,13 +565,14 @@ class PIDLaw(DPLaw):
         return -Rz(psi).T @ self.Ki
 
     def _gain_floats(self) -> tuple:
-        """Kp, Ki, Kd, M, D as 9-tuples of floats (row-major), rebuilt when one is replaced."""
+        """Kp, Ki, Kd, M, D as 9-tuples of floats (row-major), rebuilt when one is replaced
+        (:meth:`set_gains` assigns new arrays; the arrays are kept, so identity is safe)."""
         mats = (self.Kp, self.Ki, self.Kd, self.M, self.D)
-        key = tuple(id(a) for a in mats)
-        if getattr(self, '_floats_key', None) != key:
+        src = getattr(self, '_floats_of', ())
+        if len(src) != len(mats) or any(a is not b for a, b in zip(mats, src)):
             self._floats = tuple(tuple(np.asarray(a, dtype=float).ravel().tolist())
                                  for a in mats)
-            self._floats_key = key
+            self._floats_of = mats
         return self._floats
 
     def _law(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff):
@@ -615,8 +613,8 @@ class PIDLaw(DPLaw):
         if tau_ff is not None:
             tau += tau_ff
         tau_sat, excess = self._saturate(tau)
-        z_new = self._integrate(self.z, np.array((e0, e1, e2)), dt,
-                                lambda: -Rz(psi).T @ self.Ki, excess)
+        z_new = self._integrate(self.z, np.array((e0, e1, e2)), dt, -Rz(psi).T @ self.Ki,
+                                excess)
         z_new = self._clamp_integral(z_new, self.Ki, self.tau_max)
 
         def commit():

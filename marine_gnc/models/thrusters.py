@@ -106,8 +106,12 @@ class ThrusterLayout:
         self._single_cols = [(i, col[(i, 'y' if t.kind == 'tunnel' else 'x')])
                              for i, t in enumerate(self.thrusters) if t.kind != 'azimuth']
         self._B_ext.setflags(write=False)
+        # per column of B_ext: (actuator, 0 = along its axis / 1 = cos / 2 = sin of an
+        # azimuth's angle, True for an X column (else Y), N arm: -y for X, x for Y)
         self._ext_cols = [(i, 0 if self.thrusters[i].kind != 'azimuth' else
-                           (1 if axis == 'x' else 2)) for i, axis in self.columns]
+                           (1 if axis == 'x' else 2), axis == 'x',
+                           -self.thrusters[i].y if axis == 'x' else self.thrusters[i].x)
+                          for i, axis in self.columns]
 
     @property
     def names(self) -> list[str]:
@@ -131,12 +135,13 @@ class ThrusterLayout:
 
     def ext_from_thrust_angle(self, thrust: np.ndarray, angle: np.ndarray) -> np.ndarray:
         """Extended thrust f of per-actuator thrusts (N) and angles (rad)."""
-        T = np.asarray(thrust, dtype=float).tolist()
-        a = np.asarray(angle, dtype=float).tolist()
-        # per column: actuator, 0 = along its axis, 1 = cos (azimuth x), 2 = sin (azimuth y)
-        return np.array([T[i] if c == 0 else
-                         T[i] * (math.cos(a[i]) if c == 1 else math.sin(a[i]))
-                         for i, c in self._ext_cols])
+        return np.array(self._ext(np.asarray(thrust, dtype=float).tolist(),
+                                  np.asarray(angle, dtype=float).tolist()))
+
+    def _ext(self, T: list, a: list) -> list:
+        """:meth:`ext_from_thrust_angle` on lists of floats."""
+        return [T[i] if c == 0 else T[i] * (math.cos(a[i]) if c == 1 else math.sin(a[i]))
+                for i, c, _, _ in self._ext_cols]
 
     def thrust_angle(self, f: np.ndarray, previous_angle: np.ndarray | None = None):
         """Per-actuator thrust (N) and angle (rad) of an extended thrust vector.
@@ -166,24 +171,12 @@ class ThrusterLayout:
         """:meth:`tau` on lists of floats, summed actuator by actuator in Python floats (the
         plant calls it every step: a 3 x n matrix product in numpy costs more)."""
         X = Y = N = 0.0
-        for i, c in self._ext_cols:
-            T = thrust[i]
-            t = self.thrusters[i]
-            if c == 0:
-                if t.kind == 'tunnel':          # B column (0, 1, x)
-                    Y += T
-                    N += t.x * T
-                else:                           # (1, 0, -y)
-                    X += T
-                    N += -t.y * T
-            elif c == 1:
-                Fx = T * math.cos(angle[i])
-                X += Fx
-                N += -t.y * Fx
-            else:
-                Fy = T * math.sin(angle[i])
-                Y += Fy
-                N += t.x * Fy
+        for f, (_, _, on_x, arm) in zip(self._ext(thrust, angle), self._ext_cols):
+            if on_x:            # B column (1, 0, -y)
+                X += f
+            else:               # (0, 1, x)
+                Y += f
+            N += arm * f
         return X, Y, N
 
     def index(self, name: str) -> int:
@@ -243,16 +236,16 @@ class ThrusterDynamics:
         self.thrust = np.zeros(layout.n)
         self.angle = np.zeros(layout.n)
         self.failed = np.zeros(layout.n, dtype=bool)
-        self._decay: dict[float, list[float]] = {}
+        self._per_dt: dict[float, list[tuple]] = {}
 
     def step(self, thrust_cmd: np.ndarray, angle_cmd: np.ndarray, dt: float) -> None:
         """Advance the actuator states by ``dt`` seconds towards the commands."""
-        per = self._decay.get(dt)
+        per = self._per_dt.get(dt)
         if per is None:
-            if len(self._decay) > 8:
-                self._decay.clear()
+            if len(self._per_dt) > 8:
+                self._per_dt.clear()
             # (min, max, decay exp(-dt/T), rate step, slew step or None) per actuator
-            per = self._decay[dt] = [
+            per = self._per_dt[dt] = [
                 (t.min_thrust, t.max_thrust, math.exp(-dt / t.time_constant),
                  t.rate_limit * dt, t.max_angle_rate * dt if t.kind == 'azimuth' else None)
                 for t in self.layout.thrusters]

@@ -142,7 +142,7 @@ class VesselModel:
         The same strip sum in closed form: w_i has one sign on each side of x* = -v / r, so
         each side is +-(k v^2 + 2 v r S1 + r^2 S2) (and with S1, S2, S3 for the moment) of the
         power sums S_p of its strips' positions. O(1) instead of a loop over the strips (a
-        fifth of the cost; equal to the loop to round-off, ``test_vessel_model``).
+        fifth of the cost; equal to the loop to round-off, ``test_core_models.py``).
         """
         if r == 0.0:
             f = abs(v) * v

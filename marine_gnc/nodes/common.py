@@ -227,18 +227,25 @@ class _NotingPublisher(Publisher):
     """A publisher that keeps the stamp of the newest message it sent (the node's lockstep
     progress report); set up by :meth:`GncNode.create_publisher`."""
 
-    #: the newest message published (the simulator sends a lost best-effort one again)
-    newest = None
-
     def publish(self, msg) -> None:
         super().publish(msg)
-        self.newest = msg
         self.note_sent(msg)
 
     def note_sent(self, msg) -> None:
         """Record ``msg`` as sent (also called for an intra-process delivery)."""
         sent, topic, read = self._gnc_note
         sent[topic] = header_stamp_ns(msg) if isinstance(msg, bytes) else read(msg)
+
+
+class _KeepingPublisher(_NotingPublisher):
+    """A :class:`_NotingPublisher` that also keeps the newest message it published (for a
+    node with ``KEEP_NEWEST``: the simulator sends a lost best-effort one again)."""
+
+    newest = None
+
+    def publish(self, msg) -> None:
+        super().publish(msg)
+        self.newest = msg
 
 
 # --------------------------------------------------------------------------- time
@@ -400,6 +407,8 @@ class GncNode(Node):
 
     #: answer the simulator's lockstep queries (the simulator itself does not)
     LOCKSTEP_REPORTS = True
+    #: stamped publishers keep their newest message (``pub.newest``; the simulator's)
+    KEEP_NEWEST = False
 
     def __init__(self, node_name: str, **kwargs: Any):
         # before Node.__init__: it creates a publisher (parameter events) and, with sim
@@ -442,7 +451,7 @@ class GncNode(Node):
         read = _stamp_reader(msg_type) if topic != DIAGNOSTICS else None
         if read is None or kwargs.get('publisher_class', Publisher) is not Publisher:
             return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
-        kwargs['publisher_class'] = _NotingPublisher
+        kwargs['publisher_class'] = _KeepingPublisher if self.KEEP_NEWEST else _NotingPublisher
         pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
         self._sent.setdefault(pub.topic_name, NO_STAMP)
         pub._gnc_note = (self._sent, pub.topic_name, read)

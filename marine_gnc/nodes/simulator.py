@@ -110,6 +110,8 @@ class Simulator(c.GncNode):
     DROP_AFTER = 10.0
     #: wall seconds a node has to answer a wave before, with a writer lost, it is gone
     GONE_GRACE = 0.3
+    #: the sensor publishers keep their newest message, to send a lost one again
+    KEEP_NEWEST = True
 
     def __init__(self, **kwargs):
         super().__init__('simulator', **kwargs)
@@ -599,7 +601,7 @@ class Simulator(c.GncNode):
         """
         t_end = math.inf
         told = time.monotonic() + 10.0
-        asked = None
+        asked, cmd = None, 0
         while c.running(self.context) and self._run['lockstep'] and time.monotonic() < t_end:
             cmd = sum(self.count_publishers(s.topic_name) for s in self._command_subs)
             absent = ([f'a subscriber of {self.pub_imu.topic_name}']
@@ -640,7 +642,7 @@ class Simulator(c.GncNode):
         missing = self._unmatched() if self.monitor.last else []
         if missing:
             why = f'{", ".join(f"{n} {t}" for n, t in missing)} not matched'
-        elif not sum(self.count_publishers(s.topic_name) for s in self._command_subs):
+        elif not cmd:
             why = 'no actuator publisher'
         else:
             why = ('no path of data from the sensors to the command through the nodes '
