@@ -116,10 +116,13 @@ RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 #: Ground truth: reliable with a deep history, so that a recorder that stalls for a moment
 #: (a loaded machine, RTF 20: 200 messages/s) loses nothing; KEEP_LAST 10 on the writer
-#: overwrote samples a slow reliable reader had not acknowledged yet.
+#: overwrote samples a slow reliable reader had not acknowledged yet. Transient local: a
+#: reader that matches late (a recorder or plot started after the run, a probe on a loaded
+#: machine whose discovery lags a simulator at RTF 1000) gets the last 1000 samples (100 s at
+#: 10 Hz), which the writer keeps for reliability anyway; volatile readers are served as before.
 GROUND_TRUTH_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                               history=HistoryPolicy.KEEP_LAST,
-                              durability=DurabilityPolicy.VOLATILE)
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Routes: late joiners get the last one.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST,
