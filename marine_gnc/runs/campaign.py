@@ -275,7 +275,7 @@ def fingerprint(camp: Campaign) -> dict:
     """What the kept cases of ``camp`` depend on: scenario, duration, set, sweep, Monte Carlo
     spec, the cases (so the seeds), the package version and code (with its config files)."""
     import marine_gnc
-    from marine_gnc.runs.cluster import code_digest
+    from marine_gnc.runs.digest import code_digest
     # as it reads back from cases.jsonl (plain JSON types), so the two compare equal
     return json.loads(jsonout.dumps({
         'scenario': camp.scenario, 'duration': camp.duration, 'set': camp.spec.get('set'),

@@ -21,13 +21,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import functools
-import hashlib
 import logging
 import os
 from pathlib import Path
 import signal
 from typing import Any
 from urllib.parse import urlsplit
+
+from marine_gnc.runs.digest import code_digest
 
 #: Environment variables that fix the thread count of OpenBLAS, MKL and OpenMP
 BLAS_VARS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
@@ -72,26 +73,6 @@ def single_blas_thread() -> None:
 
 
 @functools.lru_cache(maxsize=1)
-def code_digest() -> str:
-    """Short SHA-256 of this ``marine_gnc``: its Python sources and its config YAML files.
-
-    Two processes with the same digest run the same code on the same scenario, vessel and
-    parameter files.
-    """
-    from marine_gnc.config import config_dir
-    pkg = Path(__file__).resolve().parent.parent
-    h = hashlib.sha256()
-    files = [('pkg', p, p.relative_to(pkg)) for p in pkg.rglob('*.py')
-             if '__pycache__' not in p.parts]
-    cfg = config_dir()
-    files += [('cfg', p, p.relative_to(cfg)) for p in cfg.rglob('*.yaml')]
-    for tag, p, rel in sorted(files, key=lambda x: (x[0], str(x[2]))):
-        h.update(f'{tag}/{rel}\0'.encode())
-        h.update(p.read_bytes())
-        h.update(b'\0')
-    return h.hexdigest()[:12]
-
-
 def check_address(address: str) -> str:
     """A scheduler address ``tcp://HOST:PORT`` or ``tls://HOST:PORT``, as given.
 

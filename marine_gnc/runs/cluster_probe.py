@@ -24,7 +24,7 @@ def probe() -> dict:
            'version': None, 'code': None, 'error': ''}
     try:
         import marine_gnc
-        from marine_gnc.runs.cluster import code_digest
+        from marine_gnc.runs.digest import code_digest
         out['version'] = marine_gnc.__version__
         out['code'] = code_digest()
     except Exception as exc:   # noqa: BLE001 - reported to the client, one line
