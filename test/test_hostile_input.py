@@ -292,3 +292,50 @@ def test_a_fresh_stamp_flood_on_imu_is_cut_to_max_input_rate(domain_id):
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def test_a_setpoint_flood_costs_the_path_a_bounded_share_and_the_newest_wins(domain_id):
+    """The state -> tau path first (``SIDE_TOPICS``): 1 000 distinct setpoints reach
+    ``dp_controller`` before one state. It serves ``SIDE_INPUT_BUDGET`` of them, holds the
+    rest unread (each newer one replacing the held one: dropped, counted), and serves the
+    newest just before the state that follows, so the control step of that state already
+    steers to it."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.serialization import serialize_message
+    from geometry_msgs.msg import PoseStamped
+    import numpy as np
+    from marine_gnc.nodes import common as c
+    from marine_gnc.nodes.dp_controller import DPController
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    try:
+        node = DPController(context=ctx)
+        subs = {s.topic_name.rsplit('/', 1)[-1]: s for s in node.subscriptions}
+        served = []
+        on_setpoint = node.loop.on_setpoint
+
+        def counting(eta_r, t):
+            served.append(float(eta_r[0]))
+            on_setpoint(eta_r, t)
+        node.loop.on_setpoint = counting
+        for k in range(1000):
+            sp = PoseStamped()
+            sp.header.frame_id = c.MAP_NED
+            sp.pose.position.x = 0.01 * (k + 1)
+            sp.pose.orientation.w = 1.0
+            subs['setpoint'].callback(serialize_message(sp))
+        assert len(served) == c.SIDE_INPUT_BUDGET
+        assert node.held[c.DP_SETPOINT] == 1000 - c.SIDE_INPUT_BUDGET
+        assert node._dropped[c.DP_SETPOINT] == 1000 - c.SIDE_INPUT_BUDGET - 1
+        odom = c.make_odom(np.zeros(3), np.zeros(3), c.sec_to_stamp(0.0))
+        subs['odom'].callback(serialize_message(odom))
+        assert served[-1] == 10.0 and len(served) == c.SIDE_INPUT_BUDGET + 1
+        assert node.loop.setpoint[0] == 10.0
+        # the budget is back: the next setpoints are served at once
+        sp.pose.position.x = 3.0
+        subs['setpoint'].callback(serialize_message(sp))
+        assert served[-1] == 3.0
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

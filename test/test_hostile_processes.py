@@ -376,9 +376,13 @@ def test_a_10_khz_flood_for_20_s_keeps_the_commands(stack, kind, node):
     probe.spin_for(3.0)
     rss1 = _rss_kb(procs[node].pid)
     share = (n1 - n0) / ((t1 - t0) / 0.1)
+    held = _count(probe, node, f'held {c.DP_SETPOINT}')
     print(f'\n{kind} flood: {sent} messages in 20 s ({sent / 20:.0f} Hz); commands '
           f'{n1 - n0} in {t1 - t0:.1f} sim s ({100 * share:.1f} % of the periods); '
-          f'{node} RSS {rss0 / 1024:.1f} -> {rss1 / 1024:.1f} MB')
+          f'{node} RSS {rss0 / 1024:.1f} -> {rss1 / 1024:.1f} MB; held past the side '
+          f'budget: {held}')
     assert sent > 0.5 * 10000 * 20 * 0.8
     assert share >= 0.95
     assert rss1 - rss0 < 10 * 1024
+    if kind == 'setpoint':      # the state -> tau path first: most setpoints held unread
+        assert held > 1000, (held, sent)

@@ -81,6 +81,20 @@ CLOCK = '/clock'
 #: never news: dropped before deserialization (counted, logged on events: the first and every
 #: 1000th), so that a flood of repeats costs a comparison, not a decode and a refusal.
 CHEAP_DROP_TOPICS = frozenset({GNSS, IMU})
+#: Inputs outside the state -> tau -> command path (commands of an operator or a planner:
+#: only the newest matters). rclpy's executors have no priorities (the events executor
+#: serves messages in arrival order, the single-threaded one in wait-set order), so a node
+#: gives its path inputs precedence by admission: between two messages of its path inputs
+#: (any other stamped input but /clock) it serves at most :data:`SIDE_INPUT_BUDGET` of these;
+#: a further one is held, unread (a newer one on the same topic replaces it: dropped,
+#: counted), and served just before the next path message, in arrival order. A flood of
+#: setpoints then costs the path a bounded amount of work per period, and the newest one
+#: still takes effect before the state that follows it. A node with no path input (none
+#: subscribed) serves every side message.
+SIDE_TOPICS = frozenset({DP_SETPOINT, WAYPOINTS, AUTOPILOT_HEADING, AUTOPILOT_SPEED,
+                         AUTOPILOT_DEPTH, ACTUATOR_HEALTH, 'dp/velocity_setpoint'})
+#: side messages served between two path messages (:data:`SIDE_TOPICS`)
+SIDE_INPUT_BUDGET = 10
 #: a cheap drop is logged at the first and then every this many drops of a topic
 DROP_LOG_EVERY = 1000
 #: Inputs where only the newest message matters (a command): a subscription of depth 1.
@@ -527,6 +541,9 @@ class GncNode(Node):
         self._dropped: Counter = Counter()  # topic -> dropped before deserialization
         self._previous_cells: list[list] = []   # the last bytes of each cheap-drop input
         self._refused_reported: Counter = Counter()  # refusals up to the last diagnostics
+        # side inputs (SIDE_TOPICS): [budget left, held (topic -> (bytes, serve)), path subs]
+        self._side: list = [SIDE_INPUT_BUDGET, {}, 0]
+        self.held: Counter = Counter()      # topic -> side messages held past the budget
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
@@ -598,6 +615,11 @@ class GncNode(Node):
         if cheap:
             self._previous_cells.append(previous)
         drop = self._drop
+        side_state = self._side
+        side = topic in SIDE_TOPICS
+        path = read is not None and not side and topic != CLOCK
+        if path:
+            side_state[2] += 1
 
         def checked(msg) -> None:
             reason = bounded(msg)
@@ -637,11 +659,47 @@ class GncNode(Node):
                     return drop(topic, reason)
                 previous[0], previous[1] = data, t_ns
             on_msg(deserialize_message(data, msg_type))
+        if side:
+            def serve(data: bytes) -> None:
+                if side_state[0] > 0 or not side_state[2]:
+                    side_state[0] -= 1
+                    return on_bytes(data)
+                if read is not None and len(data) >= 12:
+                    recv[cell[0]] = header_stamp_ns(data)   # taken: the lockstep's count
+                self._hold(topic, data, on_bytes)
+        elif path:
+            def serve(data: bytes) -> None:
+                if side_state[1]:
+                    self._serve_held()
+                side_state[0] = SIDE_INPUT_BUDGET
+                on_bytes(data)
+        else:
+            serve = on_bytes
 
-        sub = super().create_subscription(msg_type, topic, on_bytes, qos_profile, raw=True,
+        sub = super().create_subscription(msg_type, topic, serve, qos_profile, raw=True,
                                           **kwargs)
         sub.typed_callback = on_msg
         return self._track(sub, cell) if read is not None else sub
+
+    def _hold(self, topic: str, data: bytes, serve: Callable[[bytes], None]) -> None:
+        """Hold a side message past the budget (:data:`SIDE_TOPICS`) for the next path
+        message; a newer one on the same topic replaces it (dropped, counted)."""
+        held = self._side[1]
+        if topic in held:
+            del held[topic]         # re-inserted below: the arrival order of what is held
+            self._drop(topic, f'superseded: more than {SIDE_INPUT_BUDGET} side messages '
+                       'between two path messages')
+        held[topic] = (data, serve)
+        self.held[topic] += 1
+
+    def _serve_held(self) -> None:
+        """Serve the held side messages (arrival order), before the path message that
+        follows them."""
+        held = self._side[1]
+        while held:
+            topic = next(iter(held))
+            data, serve = held.pop(topic)
+            serve(data)
 
     def _drop(self, topic: str, reason: str) -> None:
         """A message dropped before deserialization: counted as a refusal, logged at the
@@ -1051,6 +1109,8 @@ class GncNode(Node):
             values[f'future stamps {topic}'] = n
         for topic, n in sorted(self._dropped.items()):
             values[f'dropped {topic}'] = n
+        for topic, n in sorted(self.held.items()):
+            values[f'held {topic}'] = n
         st = DiagnosticStatus()
         st.level = level if isinstance(level, bytes) else bytes([int(level)])
         st.name = self.get_fully_qualified_name()
