@@ -84,17 +84,20 @@ def stack(domain_id, tmp_path_factory):
             c.GNSS: probe.node.create_publisher(NavSatFix, c.GNSS, c.SENSOR_QOS),
             c.CONTROL_TAU: probe.node.create_publisher(WrenchStamped, c.CONTROL_TAU,
                                                        c.RELIABLE_QOS)}
-    ok = probe.spin_until(lambda: len(probe.msgs[c.CONTROL_TAU]) > 50
-                          and probe.msgs[c.GNSS], 90.0)
-    logs = {n: p.log_path for n, p in procs.items()}
-    assert ok, 'loop did not close: ' + str({n: open(f).read()[-800:] for n, f in logs.items()})
-    # let the hold settle (integral action against the current) before measuring
-    t0 = _sim(probe)
-    probe.spin_until(lambda: _sim(probe) - t0 > 60.0, 60.0 / RTF + 30.0)
-    yield probe, procs, pubs
-    for p in procs.values():
-        stop(p)
-    probe.close()
+    try:        # the processes stop also when the loop does not close (no orphan on the domain)
+        ok = probe.spin_until(lambda: len(probe.msgs[c.CONTROL_TAU]) > 50
+                              and probe.msgs[c.GNSS], 90.0)
+        logs = {n: p.log_path for n, p in procs.items()}
+        assert ok, 'loop did not close: ' + str({n: open(f).read()[-800:]
+                                                 for n, f in logs.items()})
+        # let the hold settle (integral action against the current) before measuring
+        t0 = _sim(probe)
+        probe.spin_until(lambda: _sim(probe) - t0 > 60.0, 60.0 / RTF + 30.0)
+        yield probe, procs, pubs
+    finally:
+        for p in procs.values():
+            stop(p)
+        probe.close()
 
 
 def _hold_window(probe, seconds: float) -> tuple[float, float, int]:
@@ -336,6 +339,14 @@ print(k, flush=True)
 '''
 
 
+def _cpu_s(pid: int) -> float:
+    """CPU time (user + system, s) of process ``pid`` so far."""
+    import os
+    with open(f'/proc/{pid}/stat') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 def _rss_kb(pid: int) -> int:
     with open(f'/proc/{pid}/status') as f:
         for line in f:
@@ -358,6 +369,7 @@ def test_a_10_khz_flood_for_20_s_keeps_the_commands(stack, kind, node):
     if c.ACTUATOR_COMMAND not in probe.msgs:
         probe.listen(JointState, c.ACTUATOR_COMMAND, c.RELIABLE_QOS)
     rss0 = _rss_kb(procs[node].pid)
+    cpu0 = _cpu_s(procs[node].pid)
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', ''))
     flood = subprocess.Popen([sys.executable, '-c', FLOOD, kind, '10000', '20'], env=env,
                              stdout=subprocess.PIPE, text=True)
@@ -373,14 +385,15 @@ def test_a_10_khz_flood_for_20_s_keeps_the_commands(stack, kind, node):
     finally:
         if flood.poll() is None:
             flood.kill()
+    cpu = _cpu_s(procs[node].pid) - cpu0
     probe.spin_for(3.0)
     rss1 = _rss_kb(procs[node].pid)
     share = (n1 - n0) / ((t1 - t0) / 0.1)
     held = _count(probe, node, f'held {c.DP_SETPOINT}')
     print(f'\n{kind} flood: {sent} messages in 20 s ({sent / 20:.0f} Hz); commands '
           f'{n1 - n0} in {t1 - t0:.1f} sim s ({100 * share:.1f} % of the periods); '
-          f'{node} RSS {rss0 / 1024:.1f} -> {rss1 / 1024:.1f} MB; held past the side '
-          f'budget: {held}')
+          f'{node} RSS {rss0 / 1024:.1f} -> {rss1 / 1024:.1f} MB, CPU {cpu:.1f} s; held past '
+          f'the side budget: {held}')
     assert sent > 0.5 * 10000 * 20 * 0.8
     assert share >= 0.95
     assert rss1 - rss0 < 10 * 1024

@@ -525,6 +525,9 @@ class GncNode(Node):
         self._stamped_pubs: list = []
         self._clock_topics: list[str] = []  # the time source's /clock subscription (sim time)
         self.refused: Counter = Counter()   # topic -> inputs refused (also /clock's)
+        # side inputs (SIDE_TOPICS): [budget left, held (topic -> (bytes, serve)), path subs]
+        self._side: list = [SIDE_INPUT_BUDGET, {}, 0]
+        self.held: Counter = Counter()      # topic -> side messages held past the budget
         super().__init__(node_name, **kwargs)
         _BUILDING[0] = self.get_fully_qualified_name()  # a refusal below names its file
         self._validators: dict[str, Validator] = {}
@@ -541,9 +544,6 @@ class GncNode(Node):
         self._dropped: Counter = Counter()  # topic -> dropped before deserialization
         self._previous_cells: list[list] = []   # the last bytes of each cheap-drop input
         self._refused_reported: Counter = Counter()  # refusals up to the last diagnostics
-        # side inputs (SIDE_TOPICS): [budget left, held (topic -> (bytes, serve)), path subs]
-        self._side: list = [SIDE_INPUT_BUDGET, {}, 0]
-        self.held: Counter = Counter()      # topic -> side messages held past the budget
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
