@@ -41,7 +41,7 @@ def per_call(fn, n: int) -> float:
 def cases(v):
     """(name, callable) pairs; each callable does one step as a node does."""
     from marine_gnc.allocation.thrust_allocation import ThrustAllocator
-    from marine_gnc.control.dp import make_law
+    from marine_gnc.control.dp.registry import make_law
     from marine_gnc.control.reference import ReferenceModel3
     from marine_gnc.estimation.kalman import DPKalmanFilter
     from marine_gnc.estimation.passive import PassiveObserver

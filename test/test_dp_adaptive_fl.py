@@ -20,11 +20,10 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from marine_gnc.control.dp import make_law
-from marine_gnc.control.dp_adaptive_fl import (DISTURBANCE_NAMES, THETA_NAMES, AdaptiveFLLaw,
+from marine_gnc.control.dp.adaptive_fl import (DISTURBANCE_NAMES, THETA_NAMES, AdaptiveFLLaw,
                                                adaptive_fl_gains, model_parameters,
                                                regressor)
-from marine_gnc.control.dp_laws import REGISTRY
+from marine_gnc.control.dp.registry import REGISTRY, make_law
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.loops.dp import law_spec, parameter_specs

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from marine_gnc.allocation.thrust_allocation import dof_capability
-from marine_gnc.control.dp import (
-    LQLaw, PIDLaw, gain_matrix, make_law, pole_placement_gains)
+from marine_gnc.control.dp.base import gain_matrix
+from marine_gnc.control.dp.lqr import LQLaw
+from marine_gnc.control.dp.pid import PIDLaw, pole_placement_gains
+from marine_gnc.control.dp.registry import make_law
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.models.vessel import load_vessel

@@ -25,9 +25,8 @@ import pytest
 from scipy.linalg import expm
 
 from marine_gnc import frames
-from marine_gnc.control.dp import make_law
-from marine_gnc.control.dp_fl_body import FLBodyLaw, fl_body_gains
-from marine_gnc.control.dp_laws import REGISTRY
+from marine_gnc.control.dp.fl_body import FLBodyLaw, fl_body_gains
+from marine_gnc.control.dp.registry import REGISTRY, make_law
 from marine_gnc.kinematics import Rz
 from marine_gnc.loops.base import OK, WARN, Refused
 from marine_gnc.loops.dp import (STOP_TOLERANCE, VELOCITY_SETPOINT, DPControlLoop, law_spec,

@@ -15,9 +15,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from marine_gnc.control.dp import make_law
-from marine_gnc.control.dp_fl_ned import FLNedLaw, fl_ned_gains
-from marine_gnc.control.dp_laws import REGISTRY
+from marine_gnc.control.dp.fl_ned import FLNedLaw, fl_ned_gains
+from marine_gnc.control.dp.registry import REGISTRY, make_law
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.loops.dp import law_spec, parameter_specs

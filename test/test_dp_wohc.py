@@ -22,9 +22,8 @@ import pytest
 from scipy.optimize import brentq
 
 from marine_gnc.allocation.thrust_allocation import dof_capability
-from marine_gnc.control.dp import make_law
-from marine_gnc.control.dp_laws import REGISTRY
-from marine_gnc.control.dp_wohc import WOHCLaw, weather_heading
+from marine_gnc.control.dp.registry import REGISTRY, make_law
+from marine_gnc.control.dp.wohc import WOHCLaw, weather_heading
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.environment import wave_drift_force, wind_force
 from marine_gnc.kinematics import Rz, ssa

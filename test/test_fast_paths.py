@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from marine_gnc.allocation.thrust_allocation import ThrustAllocator
-from marine_gnc.control.dp import PIDLaw
+from marine_gnc.control.dp.pid import PIDLaw
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.environment.waves import WaveMotion
 from marine_gnc.kinematics import Rz, ssa

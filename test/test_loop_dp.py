@@ -16,8 +16,7 @@ import pytest
 
 import golden
 from marine_gnc import frames
-from marine_gnc.control.dp import make_law
-from marine_gnc.control.dp_laws import REGISTRY
+from marine_gnc.control.dp.registry import REGISTRY, make_law
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.kinematics import Rz
 from marine_gnc.loops.base import ERROR, OK, WARN, Refused

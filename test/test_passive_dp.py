@@ -15,9 +15,10 @@ import pytest
 from marine_gnc.metrics import dp as metrics
 from marine_gnc.allocation.thrust_allocation import ThrustAllocator
 from marine_gnc.allocation.thrust_allocation import dof_capability
-from marine_gnc.control.dp import PIDLaw, make_law
-from marine_gnc.control.dp_nonlinear import (BacksteppingAccelLaw, BacksteppingLaw,
+from marine_gnc.control.dp.nonlinear import (BacksteppingAccelLaw, BacksteppingLaw,
                                              PDBiasLaw, WOPCLaw, backstepping_gains)
+from marine_gnc.control.dp.pid import PIDLaw
+from marine_gnc.control.dp.registry import make_law
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.estimation.kalman import DPKalmanFilter
 from marine_gnc.estimation.passive import PassiveObserver, PassiveParams, passive_gains

@@ -113,7 +113,7 @@ def test_readme_is_a_short_map_whose_links_resolve():
 def _registries():
     from marine_gnc.control.autopilot import HEADING_LAWS
     from marine_gnc.control.depth import DEPTH_LAWS
-    from marine_gnc.control.dp_laws import REGISTRY as DP
+    from marine_gnc.control.dp.registry import REGISTRY as DP
     from marine_gnc.control.rrd import REGISTRY as RRD
     from marine_gnc.loops.observer import REGISTRY as OBSERVERS
     return {'dp': DP, 'heading': HEADING_LAWS, 'depth': DEPTH_LAWS, 'rrd': RRD,

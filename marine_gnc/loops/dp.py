@@ -4,7 +4,7 @@
 (NED, (13.448)) and the setpoint with their stamps (s) and the node-clock time ``now``, and
 returns the commanded tau = [X, Y, N] (BODY) to publish with its stamp. It owns
 
-- the law (one of :data:`marine_gnc.control.dp_laws.REGISTRY`), built from the node
+- the law (one of :data:`marine_gnc.control.dp.registry.REGISTRY`), built from the node
   parameters, re-designed live and switched bumpless (:meth:`DPLaw.continue_from`);
 - the third-order reference model (Section 10.2.1) that turns setpoint steps into eta_d,
   eta_d_dot, eta_d_ddot; it starts at the first state and holds it until a setpoint arrives;
@@ -39,8 +39,8 @@ from typing import Any
 import numpy as np
 
 from marine_gnc.allocation.thrust_allocation import dof_capability
-from marine_gnc.control.dp import DPLaw
-from marine_gnc.control.dp_laws import REGISTRY
+from marine_gnc.control.dp.base import DPLaw
+from marine_gnc.control.dp.registry import REGISTRY
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.kinematics import ssa
 from marine_gnc.loops.base import ERROR, OK, WARN, HoldOne, Loop, Status

@@ -1,7 +1,8 @@
 """``dp_controller``: station keeping and low-speed tracking, law selectable.
 
 A thin shell around :class:`marine_gnc.loops.dp.DPControlLoop`, which makes every decision
-below; the laws and their parameters are those registered in :mod:`marine_gnc.control.dp_laws`.
+below; the laws and their parameters are those registered in
+:mod:`marine_gnc.control.dp.registry`.
 
 Laws (``law``): ``pid`` (nonlinear PID, 12.2.10), ``lqr`` (LQ, 13.1.6), ``pd_bias`` (PD with
 observer bias compensation (13.451)-(13.452), the separation-principle design of §13.3.9: run

@@ -126,7 +126,7 @@ COMMON_ARGUMENTS = ('namespace', 'vessel', 'real_time_factor', 'lockstep', 'para
 def law_choices(node: str, param: str) -> tuple[str, ...]:
     """The names a node offers for a law or method parameter (its registry's)."""
     if node == 'dp_controller' and param == 'law':
-        from marine_gnc.control.dp_laws import REGISTRY
+        from marine_gnc.control.dp.registry import REGISTRY
         return REGISTRY.names()
     if node == 'autopilot' and param == 'law':
         from marine_gnc.loops.autopilot import LAW

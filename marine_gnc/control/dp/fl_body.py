@@ -39,8 +39,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from marine_gnc.control.dp import _vec3
-from marine_gnc.control.dp_fl_ned import _S, ModelFeedbackLaw
+from marine_gnc.control.dp.base import _S, _vec3
+from marine_gnc.control.dp.fl_ned import ModelFeedbackLaw
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.params import ParamSpec, n_values
 
@@ -232,7 +232,3 @@ class FLBodyLaw(ModelFeedbackLaw):
             self.nu_d, self.nu_d_dot = nu_d, nu_d_dot
             self.holding = command is None
         return tau_sat, commit
-
-
-#: the law of this module, registered by :mod:`marine_gnc.control.dp_laws`
-DP_LAWS = (FLBodyLaw,)

@@ -3,13 +3,13 @@
 The weather-optimal heading psi_opt is the heading at which the mean environmental force
 acts along the bow, w(psi_opt) = [-F_e, 0, 0]^T in BODY (Definition 13.3, (13.481)-(13.482)):
 the sway force w_2 and (for a port/starboard-symmetric hull) the yaw moment w_3 vanish and
-the thrusters only push ahead. WOPC (:class:`marine_gnc.control.dp_nonlinear.WOPCLaw`)
+the thrusters only push ahead. WOPC (:class:`marine_gnc.control.dp.nonlinear.WOPCLaw`)
 reaches it by letting the vessel swing like a pendulum on a circle arc about a moving circle
 centre (13.484), (13.523). The book's experiment 1 (WOHC) turns the circle-centre update
 (13.523) off, so the vessel drifts along the arc until the bow points into the weather.
 
 This law gives the same weather-optimal heading without the circle: the position is held by
-the Cartesian nonlinear PID of :class:`marine_gnc.control.dp.PIDLaw` (12.2.10, (13.451) with
+the Cartesian nonlinear PID of :class:`marine_gnc.control.dp.pid.PIDLaw` (12.2.10, (13.451) with
 integral action) at the setpoint's (N, E), and the heading reference is the direction the
 mean environmental force comes from,
 
@@ -58,8 +58,8 @@ import math
 
 import numpy as np
 
-from marine_gnc.control.dp import DPLaw, PIDLaw, _vec3
-from marine_gnc.control.dp_nonlinear import _positive
+from marine_gnc.control.dp.base import DPLaw, _positive, _vec3
+from marine_gnc.control.dp.pid import PIDLaw
 from marine_gnc.kinematics import ssa
 from marine_gnc.params import ParamSpec, n_values
 
@@ -118,7 +118,8 @@ class WOHCLaw(PIDLaw):
     ----------
     M, D : (3, 3) array_like
         Vessel model (PID pole placement and reference feedforward).
-    wn, zeta, ki_ratio : PID pole placement (:func:`marine_gnc.control.dp.pole_placement_gains`).
+    wn, zeta, ki_ratio : PID pole placement
+        (:func:`marine_gnc.control.dp.pid.pole_placement_gains`).
     time_constant : float
         T_psi (s) of the target heading towards psi_w.
     rate_max : float
@@ -295,7 +296,3 @@ class WOHCLaw(PIDLaw):
             self.psi_target, self.psi_ref, self.r_ref = nxt
             self.force_ned = w_f
         return tau, commit
-
-
-#: the law of this module, registered by :mod:`marine_gnc.control.dp_laws`
-DP_LAWS = (WOHCLaw,)

@@ -20,7 +20,7 @@ places both poles at natural frequency w_n and damping zeta (m the horizontal ma
 max(M11, M22) in North and East, so that the NED gains do not depend on the heading, and M33
 in yaw; lambda = lambda_ratio w_n). Pure numpy, no ROS. The laws declare their node
 parameters (``backstepping.*``, ``wopc.*``; ``pd_bias`` shares ``pid.*``) and are registered
-by :mod:`marine_gnc.control.dp_laws` (``DP_LAWS`` below).
+in :mod:`marine_gnc.control.dp.registry`.
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ import math
 
 import numpy as np
 
-from marine_gnc.control.dp import DPLaw, PIDLaw, _vec3, gain_matrix, gain_param
+from marine_gnc.control.dp.base import DPLaw, _positive, _S, _vec3, gain_matrix, gain_param
+from marine_gnc.control.dp.pid import PIDLaw
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.params import ParamSpec, n_values
 
@@ -70,23 +71,6 @@ WOPC_PARAMS = (
     ParamSpec('wopc.sigma_ratio', 0.1, 'WOPC F_e adaptation gain ratio (13.505)',
               lo=0.0, hi=10.0),
 )
-
-
-def _S(r: float) -> np.ndarray:
-    """S(r) with R_dot(psi) = R(psi) S(r) for the yaw rotation (3x3)."""
-    return np.array([[0.0, -r, 0.0], [r, 0.0, 0.0], [0.0, 0.0, 0.0]])
-
-
-def _positive(name: str, v) -> float:
-    if isinstance(v, bool):
-        raise ValueError(f'{name} must be a number, got {v!r}')
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {v!r}') from None
-    if not (math.isfinite(f) and f > 0):
-        raise ValueError(f'{name} must be positive and finite, got {v!r}')
-    return f
 
 
 def backstepping_gains(M, D, wn=0.08, zeta=1.0, lambda_ratio=0.5):
@@ -662,7 +646,3 @@ class WOPCLaw(DPLaw):
             self.guard_resets += guard
             self.last = info
         return tau, commit
-
-
-#: the laws of this module, registered by :mod:`marine_gnc.control.dp_laws`
-DP_LAWS = (PDBiasLaw, BacksteppingLaw, BacksteppingAccelLaw, WOPCLaw)

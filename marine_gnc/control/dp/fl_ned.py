@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from marine_gnc.control.dp import DPLaw, _vec3
+from marine_gnc.control.dp.base import DPLaw, _S, _vec3
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.params import ParamSpec, n_values
 
@@ -46,11 +46,6 @@ FL_NED_PARAMS = (
               'feedback linearization Ki = ki_ratio wn^3 (0: PD); must be < 2 zeta',
               lo=0.0, hi=10.0),
 )
-
-
-def _S(r: float) -> np.ndarray:
-    """S(r) with R_dot(psi) = R(psi) S(r) (yaw rotation, 3x3)."""
-    return np.array([[0.0, -r, 0.0], [r, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
 
 def fl_ned_gains(wn=0.08, zeta=1.0, ki_ratio=0.1):
@@ -187,7 +182,3 @@ class FLNedLaw(ModelFeedbackLaw):
             self.z = z_new
             self.saturated = excess != 0.0
         return tau_sat, commit
-
-
-#: the law of this module, registered by :mod:`marine_gnc.control.dp_laws`
-DP_LAWS = (FLNedLaw,)

@@ -1,6 +1,6 @@
 """``adaptive_fl``: MIMO adaptive feedback linearization, Fossen §13.2.5.
 
-The law of :mod:`marine_gnc.control.dp_fl_ned` with the model replaced by estimates,
+The law of :mod:`marine_gnc.control.dp.fl_ned` with the model replaced by estimates,
 
     tau = M^ a^b + n^(nu)                                                   (13.213)
     a^b = R^T(psi) a^n - S(r) nu                                            (13.193)
@@ -52,9 +52,7 @@ import math
 
 import numpy as np
 
-from marine_gnc.control.dp import DPLaw, _vec3
-from marine_gnc.control.dp_fl_ned import _S
-from marine_gnc.control.dp_nonlinear import _positive
+from marine_gnc.control.dp.base import DPLaw, _positive, _S, _vec3
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.params import ParamSpec, n_values
 
@@ -371,7 +369,3 @@ class AdaptiveFLLaw(DPLaw):
             self.theta, self.z = theta_new, z_new
             self.saturated = excess != 0.0
         return tau_sat, commit
-
-
-#: the law of this module, registered by :mod:`marine_gnc.control.dp_laws`
-DP_LAWS = (AdaptiveFLLaw,)
