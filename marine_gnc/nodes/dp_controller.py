@@ -72,10 +72,14 @@ Parameters (defaults): ``vessel`` supply_vessel (read-only), ``law`` pid, ``stat
 ``backstepping.delta_k`` [0, 0] kg (zeros = M22 each, for backstepping_accel),
 ``backstepping.accel_filter`` 1.0 s; ``wopc.radius`` 20 m, ``wopc.rho_min`` 2 m, ``wopc.wn``
 [0.08]*3 rad/s, ``wopc.tangential_damping`` 0.06 1/s, ``wopc.k0`` 0.1 1/s, ``wopc.kp0`` 0 N/m
-(0 = 0.002 M22), ``wopc.sigma_ratio`` 0.1; ``fl_body.bandwidth`` [0.1]*3 rad/s,
+(0 = 0.002 M22), ``wopc.sigma_ratio`` 0.1; ``fl_ned.wn`` [0.08]*3 rad/s, ``fl_ned.zeta``
+[1]*3, ``fl_ned.ki_ratio`` 0.1; ``fl_body.bandwidth`` [0.1]*3 rad/s,
 ``fl_body.zeta`` [1]*3, ``fl_body.integral`` true, ``fl_body.position_gain`` [0.04]*3 1/s;
 ``adaptive_fl.wn`` [0.08]*3 rad/s, ``adaptive_fl.zeta`` [1]*3, ``adaptive_fl.c0`` 0.04 1/s,
-``adaptive_fl.gamma`` [10, 100, 40, 0.2], ``adaptive_fl.bounds`` [0.4, 2.5];
+``adaptive_fl.gamma`` [10, 100, 40, 0.2], ``adaptive_fl.bounds`` [0.4, 2.5]; ``wohc.wn``
+[0.08]*3 rad/s, ``wohc.zeta`` [1]*3, ``wohc.ki_ratio`` 0.1, ``wohc.time_constant`` 200 s,
+``wohc.rate_max`` 0.5 deg/s, ``wohc.reference_wn`` 0.15 rad/s, ``wohc.force_time_constant``
+5 s, ``wohc.hold_radius`` 2 m, ``wohc.min_force`` 1e4 N;
 ``velocity_timeout`` 1.0 s, ``velocity_reference.wn`` [0.1]*3 rad/s,
 ``velocity_reference.zeta`` [1]*3, ``velocity_reference.a_max`` [0.05, 0.05 m/s^2,
 0.3 deg/s^2]. The full table with ranges: ``doc/parameters.md``.
