@@ -23,10 +23,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from marine_gnc.control.autopilot import (  # noqa: E402
-    AutopilotReference, closed_loop, heading_model, make_heading_law)
+from marine_gnc.control.heading import heading_model, make_heading_law  # noqa: E402
+from marine_gnc.control.reference import AutopilotReference  # noqa: E402
 from marine_gnc.metrics.autopilot import step_metrics  # noqa: E402
 from marine_gnc.models.craft import load_craft  # noqa: E402
+from marine_gnc.sim.autopilot import closed_loop  # noqa: E402
 
 D = math.radians
 U0, STEP, DT = 7.3, D(30.0), 0.5

@@ -81,7 +81,7 @@ def cases(v):
     out.append(('ThrustAllocator.allocate (QP, rate limits)',
                 lambda: alloc.allocate(tau, previous=prev, dt=0.1)))
 
-    from marine_gnc.control.autopilot import heading_model, make_heading_law
+    from marine_gnc.control.heading import heading_model, make_heading_law
     from marine_gnc.models.craft import load_craft
     ship = load_craft('container_ship')
     model = heading_model(ship, 7.3)

@@ -1,7 +1,7 @@
 """Heading autopilot laws in closed loop with the Son & Nomoto container ship (issue 3).
 
 In-process, pure numpy: the nonlinear 4-DOF container ship (marine_gnc.models.container),
-its rudder servo (20 deg, 20 deg/s) and each law of marine_gnc.control.autopilot, RK4 at
+its rudder servo (20 deg, 20 deg/s) and each law of marine_gnc.control.heading, RK4 at
 0.25 s. Acceptance 1 (30 deg course change), 2 (constant yaw moment), 3 (K, T off by +-20 %),
 4 (LQ gains against the closed form and an independent ARE solution).
 """
@@ -12,12 +12,15 @@ import control
 import numpy as np
 import pytest
 
-from marine_gnc.control.autopilot import (
-    CRITERIA, AutopilotReference, HeadingLQLaw, HeadingModel, SpeedFeedbackLinearization,
-    SpeedPI, closed_loop, heading_model, make_heading_law, place_siso, steering_gains)
+from marine_gnc.control.heading import (
+    CRITERIA, HeadingLQLaw, HeadingModel, SpeedFeedbackLinearization, SpeedPI, heading_model,
+    make_heading_law, steering_gains)
 from marine_gnc.control.lq import lqtracker
+from marine_gnc.control.heading.sliding_mode import place_siso
+from marine_gnc.control.reference import AutopilotReference
 from marine_gnc.metrics.autopilot import koyama, overshoot, settling_time, step_metrics
 from marine_gnc.models.craft import load_craft
+from marine_gnc.sim.autopilot import closed_loop
 
 D = math.radians
 U0 = 7.3

@@ -16,8 +16,9 @@ import pytest
 
 import golden
 from marine_gnc.config import ConfigError
-from marine_gnc.control import autopilot as ap
+from marine_gnc.control import heading as ap
 from marine_gnc.control.depth import DEPTH_LAW, DEPTH_LAWS, DepthSlidingMode
+from marine_gnc.control.reference import AutopilotReference
 from marine_gnc.frames import attitude_wire, sec_to_ns, stamp_wire
 from marine_gnc.loops import autopilot as core
 from marine_gnc.loops.autopilot import AutopilotLoop
@@ -107,7 +108,7 @@ def test_first_step_is_the_reference_and_law_by_hand(ship_design):
     cmd = _step(loop, 10.0, psi=0.0)
     law = ap.make_heading_law('sliding_mode', ship_design.model(loop.values),
                               ship_design.rudder_limit, ship_design.rudder_rate_limit)
-    ref = ap.AutopilotReference()
+    ref = AutopilotReference()
     ref.reset(0.0)
     ref.set_setpoint(D(10.0))
     psi_d, r_d, r_d_dot = ref.update(core.FIRST_DT)
@@ -367,7 +368,7 @@ def _rows(out) -> np.ndarray:
 def _run_recorded(vessel, law):
     # the reference model of the recording given explicitly: CS2's defaults are now the
     # S-path's (config/vessels/cybership2.yaml); explicit values give the same commands
-    ref = {s.name: s.default for s in ap.AutopilotReference.PARAMS}
+    ref = {s.name: s.default for s in AutopilotReference.PARAMS}
     loop = AutopilotLoop(vessel, {'vessel': vessel, 'law': law, **ref})
     return loop, run_events(loop, events(vessel))
 
@@ -399,7 +400,7 @@ def test_craft_defaults_cs2_section_container_and_auv_unchanged(ship_design, auv
     d = defaults(core.specs(ap.AutopilotDesign(cs2, 1.0, 'cybership2_nominal')))
     assert (d['law'], d['reference.wn'], d['reference.r_max'], d['reference.a_max']) == \
         ('los_backstepping', 1.0, 1.0, 1.0)
-    base = {s.name: s.default for s in ap.AutopilotReference.PARAMS}
+    base = {s.name: s.default for s in AutopilotReference.PARAMS}
     for design in (ship_design, auv_design):
         d = defaults(core.specs(design))
         assert d['law'] == 'pid'

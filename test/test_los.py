@@ -340,7 +340,7 @@ CONTAINER = load_yaml(resolve('scenarios', 'container_route'))
 def run_container(method: str, sigma: float = 0.0):
     """Container ship: LOS/ILOS -> third-order reference -> PID heading autopilot (the
     ``pid`` law on the identified Nomoto model) + speed PI on the shaft."""
-    from marine_gnc.control import autopilot as ap
+    from marine_gnc.control import heading as ap
     s = CONTAINER
     ship = load_craft(s['vessel'])
     U, dt = s['speed'], s['dt']

@@ -111,7 +111,7 @@ def test_readme_is_a_short_map_whose_links_resolve():
 
 
 def _registries():
-    from marine_gnc.control.autopilot import HEADING_LAWS
+    from marine_gnc.control.heading import HEADING_LAWS
     from marine_gnc.control.depth import DEPTH_LAWS
     from marine_gnc.control.dp_laws import REGISTRY as DP
     from marine_gnc.control.rrd import REGISTRY as RRD

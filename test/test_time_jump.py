@@ -20,7 +20,7 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 
-from marine_gnc.control import autopilot as ap
+from marine_gnc.control import heading as ap
 from marine_gnc.control import rrd
 from marine_gnc.loops.allocation import AllocationLoop
 from marine_gnc.loops.autopilot import AutopilotLoop

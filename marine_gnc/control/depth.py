@@ -33,7 +33,7 @@ Also :class:`DepthPID`, a cascaded depth-to-pitch PID for comparison. Pure numpy
 The depth laws the autopilot builds are registered in :data:`DEPTH_LAWS` (a
 :class:`marine_gnc.params.Registry`): each declares its parameters as ``PARAMS`` and is built
 by ``from_params(design, values)`` from a
-:class:`marine_gnc.control.autopilot.AutopilotDesign` (craft and design speed).
+:class:`marine_gnc.control.heading.design.AutopilotDesign` (craft and design speed).
 """
 
 from __future__ import annotations

@@ -1,4 +1,6 @@
-"""Third-order reference model for position and heading setpoints (Fossen Section 10.2.1).
+"""Third-order reference model for position and heading setpoints (Fossen Section 10.2.1), and
+:class:`AutopilotReference`, its heading channel with rate and acceleration limits (the heading
+autopilot's reference, :mod:`marine_gnc.control.heading`).
 
 Per DOF the filter is
 
@@ -33,7 +35,9 @@ import math
 import numpy as np
 import scipy.linalg
 
+from marine_gnc.control.heading.base import number
 from marine_gnc.kinematics import ssa
+from marine_gnc.params import ParamSpec
 
 
 def _vec3(name: str, x, positive: bool = False, allow_inf: bool = False) -> np.ndarray:
@@ -291,3 +295,67 @@ class ReferenceModel3:
     def output(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Current (eta_d, eta_d_dot, eta_d_ddot), heading of eta_d wrapped to [-pi, pi)."""
         return self._wrap(self._x.copy()), self._v.copy(), self._a.copy()
+
+
+class AutopilotReference:
+    """Third-order heading reference model (13.210) with rate and acceleration limits.
+
+    Wraps :class:`marine_gnc.control.reference.ReferenceModel3` (the cascade of a low-pass
+    filter and a mass-damper-spring, saturated), heading only; turns the short way. (The LOS
+    guidance's filter is :class:`marine_gnc.guidance.reference.HeadingReference`.)
+    """
+
+    #: the autopilot's ``reference.*`` parameters
+    PARAMS = (
+        ParamSpec('reference.wn', 0.03, 'heading reference natural frequency (rad/s)',
+                  'rad/s', lo=1e-4, hi=10.0),
+        ParamSpec('reference.zeta', 1.0, 'heading reference damping', lo=0.1, hi=10.0),
+        ParamSpec('reference.r_max', math.radians(0.5), 'reference yaw-rate limit (rad/s)',
+                  'rad/s', lo=1e-5, hi=10.0),
+        ParamSpec('reference.a_max', math.radians(0.05),
+                  'reference yaw-acceleration limit (rad/s^2)', 'rad/s^2', lo=1e-6,
+                  hi=10.0),
+    )
+
+    @staticmethod
+    def params_kwargs(values: dict) -> dict:
+        """Keyword arguments of the constructor / :meth:`configure` from ``reference.*``."""
+        return {'wn': values['reference.wn'], 'zeta': values['reference.zeta'],
+                'r_max': values['reference.r_max'], 'a_max': values['reference.a_max']}
+
+    @classmethod
+    def from_params(cls, values: dict) -> 'AutopilotReference':
+        """The reference model of parameter ``values`` (ValueError names a bad value)."""
+        return cls(**cls.params_kwargs(values))
+
+    def __init__(self, wn: float = 0.03, zeta: float = 1.0, r_max: float = math.radians(0.5),
+                 a_max: float = math.radians(0.05)):
+        self._ref = ReferenceModel3(**self._kwargs(wn, zeta, r_max, a_max))
+
+    @staticmethod
+    def _kwargs(wn, zeta, r_max, a_max) -> dict:
+        return dict(wn=[1.0, 1.0, number('wn', wn, 0.0, lo_open=True)],
+                    zeta=[1.0, 1.0, number('zeta', zeta, 0.0, lo_open=True)],
+                    v_max=[math.inf, math.inf, number('r_max', r_max, 0.0, True, True)],
+                    a_max=[math.inf, math.inf, number('a_max', a_max, 0.0, True, True)])
+
+    def configure(self, wn: float, zeta: float, r_max: float, a_max: float) -> None:
+        """New filter parameters (all checked first), keeping the state."""
+        self._ref.configure(**self._kwargs(wn, zeta, r_max, a_max))
+
+    def reset(self, psi: float, r: float = 0.0) -> None:
+        """Start at heading ``psi`` (and rate ``r``) with setpoint ``psi``."""
+        self._ref.reset([0.0, 0.0, psi], [0.0, 0.0, r])
+
+    def set_setpoint(self, psi_ref: float) -> None:
+        """New heading setpoint (any wrap)."""
+        self._ref.set_setpoint([0.0, 0.0, psi_ref])
+
+    @property
+    def setpoint(self) -> float:
+        return float(self._ref.setpoint[2])
+
+    def update(self, dt: float) -> tuple[float, float, float]:
+        """Advance by ``dt``; returns (psi_d, r_d, r_d_dot)."""
+        x, v, a = self._ref.update(dt=dt)
+        return float(x[2]), float(v[2]), float(a[2])

@@ -8,9 +8,9 @@ node clock), the law step producing the rudder, stern-plane and shaft (or thrust
 the ``state_timeout`` watchdog (rudder and planes amidships, shaft held, ERROR),
 enable/disable, reset, the live law switch (validate -> build -> swap, bumpless) and the
 ``/diagnostics`` status. The heading laws come from
-:data:`marine_gnc.control.autopilot.HEADING_LAWS`, the depth law from
+:data:`marine_gnc.control.heading.HEADING_LAWS`, the depth law from
 :data:`marine_gnc.control.depth.DEPTH_LAWS`, both built on an
-:class:`marine_gnc.control.autopilot.AutopilotDesign`. The node converts messages and
+:class:`marine_gnc.control.heading.AutopilotDesign`. The node converts messages and
 publishes what this loop returns.
 """
 
@@ -23,9 +23,9 @@ from typing import Any, Callable
 import numpy as np
 
 from marine_gnc.config import ConfigError
-from marine_gnc.control.autopilot import (
-    HEADING_LAWS, AutopilotDesign, AutopilotReference, SpeedPI)
+from marine_gnc.control.heading import HEADING_LAWS, AutopilotDesign, SpeedPI
 from marine_gnc.control.depth import DEPTH_LAW, DEPTH_LAWS
+from marine_gnc.control.reference import AutopilotReference
 from marine_gnc.kinematics import ssa
 from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Status
 from marine_gnc.params import ParamSpec, check_values, defaults

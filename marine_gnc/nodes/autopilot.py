@@ -44,7 +44,7 @@ Behaviour
       defaults of the parameter table.
 
 Every decision is made by :class:`marine_gnc.loops.autopilot.AutopilotLoop`; this node
-declares its parameters (the laws' from :data:`marine_gnc.control.autopilot.HEADING_LAWS`),
+declares its parameters (the laws' from :data:`marine_gnc.control.heading.HEADING_LAWS`),
 converts messages and publishes what the loop returns.
 """
 
