@@ -13,7 +13,7 @@ import pytest
 from marine_gnc.config import load_yaml, resolve
 from marine_gnc.control.path_following import LosBackstepping, M_CS2, N_CS2
 from marine_gnc.guidance.los import LosGuidance, clean_route, track_errors
-from marine_gnc.guidance.reference import HeadingReference, SpeedReference
+from marine_gnc.control.reference import HeadingReference, SpeedReference
 from marine_gnc.models.craft import ActuatorServo, load_craft, rk4
 
 SPATH = load_yaml(resolve('scenarios', 'cs2_spath'))
