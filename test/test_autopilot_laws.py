@@ -16,7 +16,7 @@ from marine_gnc.control.heading import (
     CRITERIA, HeadingLQLaw, HeadingModel, SpeedFeedbackLinearization, SpeedPI, heading_model,
     make_heading_law, steering_gains)
 from marine_gnc.control.lq import lqtracker
-from marine_gnc.control.heading.sliding_mode import place_siso
+from marine_gnc.control.pole_placement import acker
 from marine_gnc.control.reference import AutopilotReference
 from marine_gnc.metrics.autopilot import koyama, overshoot, settling_time, step_metrics
 from marine_gnc.models.craft import load_craft
@@ -198,7 +198,7 @@ def test_sliding_mode_eigen_surface_is_the_zero_eigenvector(model):
     eig = np.sort(np.linalg.eigvals(law.Ac).real)
     np.testing.assert_allclose(eig, [-0.2, -0.1, 0.0], atol=1e-9)
     # Ackermann against python-control's place (distinct poles)
-    k = place_siso(model.A, model.b, [-0.1, -0.2])
+    k = acker(model.A, model.b, [-0.1, -0.2])
     np.testing.assert_allclose(k, control.place(model.A, model.b[:, None], [-0.1, -0.2]).ravel(),
                                rtol=1e-8)
 

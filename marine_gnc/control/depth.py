@@ -44,6 +44,7 @@ from typing import Callable
 import numpy as np
 import scipy.linalg
 
+from marine_gnc.control.pole_placement import acker
 from marine_gnc.params import ParamSpec, Registry
 
 #: The depth laws by name (the autopilot's depth mode runs :data:`DEPTH_LAW`).
@@ -88,28 +89,6 @@ def _check_poles(poles, n: int) -> np.ndarray:
     if not np.allclose(np.sort_complex(p), np.sort_complex(p.conj())):
         raise ValueError(f'complex poles must come in conjugate pairs, got {p}')
     return p
-
-
-def acker(A: np.ndarray, b: np.ndarray, poles) -> np.ndarray:
-    """State-feedback gain k (A - b k^T has ``poles``) by Ackermann's formula.
-
-    Hand-written rather than scipy.signal.place_poles because that refuses repeated poles
-    for a single input; the systems here are 3rd order, so the formula is well conditioned
-    enough. Raises ValueError when (A, b) is not controllable.
-    """
-    A = np.asarray(A, dtype=float)
-    b = np.asarray(b, dtype=float).reshape(-1)
-    n = A.shape[0]
-    C = np.column_stack([np.linalg.matrix_power(A, i) @ b for i in range(n)])
-    sv = np.linalg.svd(C, compute_uv=False)
-    if sv[-1] <= 1e-9 * max(sv[0], 1e-300):
-        raise ValueError(f'(A, b) is not controllable: controllability matrix singular '
-                         f'values {sv}')
-    coeffs = np.real(np.poly(poles))             # desired characteristic polynomial
-    phiA = sum(c * np.linalg.matrix_power(A, n - i) for i, c in enumerate(coeffs))
-    en = np.zeros(n)
-    en[-1] = 1.0
-    return en @ np.linalg.solve(C, phiA)
 
 
 class DepthReference:

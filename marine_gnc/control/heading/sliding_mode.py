@@ -10,7 +10,7 @@ from typing import Callable
 import numpy as np
 
 from marine_gnc.control.heading.base import HEADING_LAWS, HeadingLaw, number
-from marine_gnc.control.lq import ctrb, rank
+from marine_gnc.control.pole_placement import acker
 from marine_gnc.params import ParamSpec
 
 
@@ -84,30 +84,6 @@ class SlidingModeLaw(HeadingLaw):
                 'boundary': self.boundary}
 
 
-def place_siso(A: np.ndarray, b: np.ndarray, poles) -> np.ndarray:
-    """Gain k with eig(A - b k^T) = poles (Ackermann's formula).
-
-    Hand-written because scipy.signal.place_poles refuses a pole of multiplicity larger
-    than the number of inputs, and (13.609)'s example places a double pole.
-
-    Raises
-    ------
-    ValueError
-        When (A, b) is not controllable.
-    """
-    A = np.asarray(A, dtype=float)
-    b = np.asarray(b, dtype=float).reshape(-1, 1)
-    n = A.shape[0]
-    Wc = ctrb(A, b)
-    if rank(Wc) < n:
-        raise ValueError(f'(A, b) is not controllable: rank ctrb = {rank(Wc)} < {n}')
-    coeff = np.real(np.poly(np.asarray(poles, dtype=complex)))
-    phiA = sum(c * np.linalg.matrix_power(A, n - i) for i, c in enumerate(coeff))
-    en = np.zeros(n)
-    en[-1] = 1.0
-    return np.linalg.solve(Wc.T, en) @ phiA
-
-
 @HEADING_LAWS.register
 class SlidingModeEigenLaw(HeadingLaw):
     """Sliding mode by eigenvalue decomposition (13.585)-(13.612) on x = [v, r, psi].
@@ -152,7 +128,7 @@ class SlidingModeEigenLaw(HeadingLaw):
         self.phi = number('phi', phi, 0.0, lo_open=True)
         self.sw = _switch(boundary)
         self.boundary = boundary
-        k12 = place_siso(model.A, model.b, p)
+        k12 = acker(model.A, model.b, p)
         self.k = np.array([k12[0], k12[1], 0.0])
         Ac = A - B @ self.k[None, :]
         w, V = np.linalg.eig(Ac.T)
