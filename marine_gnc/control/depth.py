@@ -44,6 +44,7 @@ from typing import Callable
 import numpy as np
 import scipy.linalg
 
+from marine_gnc.control.heading.base import number
 from marine_gnc.control.pole_placement import acker
 from marine_gnc.params import ParamSpec, Registry
 
@@ -59,18 +60,8 @@ BOUNDARY_LAYERS: dict[str, Callable[[float], float]] = {
 }
 
 
-def _finite(name: str, x: float) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {x!r}') from None
-    if not math.isfinite(v):
-        raise ValueError(f'{name} must be finite, got {v}')
-    return v
-
-
 def _positive(name: str, x: float) -> float:
-    v = _finite(name, x)
+    v = number(name, x)
     if not v > 0.0:
         raise ValueError(f'{name} must be > 0, got {v}')
     return v
@@ -111,7 +102,7 @@ class DepthReference:
 
     def reset(self, depth: float) -> None:
         """At rest at ``depth``."""
-        self.x = np.array([_finite('depth', depth), 0.0, 0.0])
+        self.x = np.array([number('depth', depth), 0.0, 0.0])
 
     def jerk(self, z_ref: float) -> float:
         """d_d_dddot of the current state for input ``z_ref``."""
@@ -211,7 +202,7 @@ class DepthSlidingMode:
         self.eta = _positive('eta', eta)
         self.phi = _positive('phi', phi)
         self.delta_max = _positive('delta_max', delta_max)
-        self.u_min_ratio = _finite('u_min_ratio', u_min_ratio)
+        self.u_min_ratio = number('u_min_ratio', u_min_ratio)
         self.boundary = boundary
         self._sat = BOUNDARY_LAYERS[boundary]
         self.poles = _check_poles(poles, 3)
@@ -291,7 +282,7 @@ class DepthSlidingMode:
         dt : float
             Time since the last update (s), > 0.
         """
-        z, theta, q, w, u, z_d = (_finite(n, v) for n, v in
+        z, theta, q, w, u, z_d = (number(n, v) for n, v in
                                   (('z', z), ('theta', theta), ('q', q), ('w', w), ('u', u),
                                    ('z_d', z_d)))
         dt = _positive('dt', dt)
@@ -328,11 +319,11 @@ class DepthPID:
                  Kp_theta: float = 1.0, Kd_theta: float = 3.0,
                  theta_max: float = math.radians(15), delta_max: float = math.radians(20),
                  int_band: float = 1.0):
-        self.Kp_z = _finite('Kp_z', Kp_z)
-        self.Ki_z = _finite('Ki_z', Ki_z)
-        self.Kd_z = _finite('Kd_z', Kd_z)
-        self.Kp_theta = _finite('Kp_theta', Kp_theta)
-        self.Kd_theta = _finite('Kd_theta', Kd_theta)
+        self.Kp_z = number('Kp_z', Kp_z)
+        self.Ki_z = number('Ki_z', Ki_z)
+        self.Kd_z = number('Kd_z', Kd_z)
+        self.Kp_theta = number('Kp_theta', Kp_theta)
+        self.Kd_theta = number('Kd_theta', Kd_theta)
         if min(self.Kp_z, self.Ki_z, self.Kd_z, self.Kp_theta, self.Kd_theta) < 0.0:
             raise ValueError('PID gains must be >= 0')
         self.theta_max = _positive('theta_max', theta_max)
@@ -347,7 +338,7 @@ class DepthPID:
     def update(self, z: float, theta: float, q: float, w: float, u: float, z_d: float,
                dt: float) -> float:
         """Stern-plane command (rad, saturated); same signature as DepthSlidingMode."""
-        z, theta, q, w, u, z_d = (_finite(n, v) for n, v in
+        z, theta, q, w, u, z_d = (number(n, v) for n, v in
                                   (('z', z), ('theta', theta), ('q', q), ('w', w), ('u', u),
                                    ('z_d', z_d)))
         dt = _positive('dt', dt)
