@@ -13,7 +13,7 @@ import pytest
 from marine_gnc.config import load_yaml, resolve
 from marine_gnc.control.path_following import LosBackstepping, M_CS2, N_CS2
 from marine_gnc.guidance.los import LosGuidance, clean_route, track_errors
-from marine_gnc.guidance.reference import HeadingReference, SpeedReference
+from marine_gnc.control.reference import HeadingReference, SpeedReference
 from marine_gnc.models.craft import ActuatorServo, load_craft, rk4
 
 SPATH = load_yaml(resolve('scenarios', 'cs2_spath'))
@@ -340,7 +340,7 @@ CONTAINER = load_yaml(resolve('scenarios', 'container_route'))
 def run_container(method: str, sigma: float = 0.0):
     """Container ship: LOS/ILOS -> third-order reference -> PID heading autopilot (the
     ``pid`` law on the identified Nomoto model) + speed PI on the shaft."""
-    from marine_gnc.control import autopilot as ap
+    from marine_gnc.control import heading as ap
     s = CONTAINER
     ship = load_craft(s['vessel'])
     U, dt = s['speed'], s['dt']

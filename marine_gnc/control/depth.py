@@ -33,7 +33,7 @@ Also :class:`DepthPID`, a cascaded depth-to-pitch PID for comparison. Pure numpy
 The depth laws the autopilot builds are registered in :data:`DEPTH_LAWS` (a
 :class:`marine_gnc.params.Registry`): each declares its parameters as ``PARAMS`` and is built
 by ``from_params(design, values)`` from a
-:class:`marine_gnc.control.autopilot.AutopilotDesign` (craft and design speed).
+:class:`marine_gnc.control.heading.design.AutopilotDesign` (craft and design speed).
 """
 
 from __future__ import annotations
@@ -44,6 +44,8 @@ from typing import Callable
 import numpy as np
 import scipy.linalg
 
+from marine_gnc.control.heading.base import number
+from marine_gnc.control.pole_placement import acker
 from marine_gnc.params import ParamSpec, Registry
 
 #: The depth laws by name (the autopilot's depth mode runs :data:`DEPTH_LAW`).
@@ -58,18 +60,8 @@ BOUNDARY_LAYERS: dict[str, Callable[[float], float]] = {
 }
 
 
-def _finite(name: str, x: float) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {x!r}') from None
-    if not math.isfinite(v):
-        raise ValueError(f'{name} must be finite, got {v}')
-    return v
-
-
 def _positive(name: str, x: float) -> float:
-    v = _finite(name, x)
+    v = number(name, x)
     if not v > 0.0:
         raise ValueError(f'{name} must be > 0, got {v}')
     return v
@@ -88,28 +80,6 @@ def _check_poles(poles, n: int) -> np.ndarray:
     if not np.allclose(np.sort_complex(p), np.sort_complex(p.conj())):
         raise ValueError(f'complex poles must come in conjugate pairs, got {p}')
     return p
-
-
-def acker(A: np.ndarray, b: np.ndarray, poles) -> np.ndarray:
-    """State-feedback gain k (A - b k^T has ``poles``) by Ackermann's formula.
-
-    Hand-written rather than scipy.signal.place_poles because that refuses repeated poles
-    for a single input; the systems here are 3rd order, so the formula is well conditioned
-    enough. Raises ValueError when (A, b) is not controllable.
-    """
-    A = np.asarray(A, dtype=float)
-    b = np.asarray(b, dtype=float).reshape(-1)
-    n = A.shape[0]
-    C = np.column_stack([np.linalg.matrix_power(A, i) @ b for i in range(n)])
-    sv = np.linalg.svd(C, compute_uv=False)
-    if sv[-1] <= 1e-9 * max(sv[0], 1e-300):
-        raise ValueError(f'(A, b) is not controllable: controllability matrix singular '
-                         f'values {sv}')
-    coeffs = np.real(np.poly(poles))             # desired characteristic polynomial
-    phiA = sum(c * np.linalg.matrix_power(A, n - i) for i, c in enumerate(coeffs))
-    en = np.zeros(n)
-    en[-1] = 1.0
-    return en @ np.linalg.solve(C, phiA)
 
 
 class DepthReference:
@@ -132,7 +102,7 @@ class DepthReference:
 
     def reset(self, depth: float) -> None:
         """At rest at ``depth``."""
-        self.x = np.array([_finite('depth', depth), 0.0, 0.0])
+        self.x = np.array([number('depth', depth), 0.0, 0.0])
 
     def jerk(self, z_ref: float) -> float:
         """d_d_dddot of the current state for input ``z_ref``."""
@@ -232,7 +202,7 @@ class DepthSlidingMode:
         self.eta = _positive('eta', eta)
         self.phi = _positive('phi', phi)
         self.delta_max = _positive('delta_max', delta_max)
-        self.u_min_ratio = _finite('u_min_ratio', u_min_ratio)
+        self.u_min_ratio = number('u_min_ratio', u_min_ratio)
         self.boundary = boundary
         self._sat = BOUNDARY_LAYERS[boundary]
         self.poles = _check_poles(poles, 3)
@@ -312,7 +282,7 @@ class DepthSlidingMode:
         dt : float
             Time since the last update (s), > 0.
         """
-        z, theta, q, w, u, z_d = (_finite(n, v) for n, v in
+        z, theta, q, w, u, z_d = (number(n, v) for n, v in
                                   (('z', z), ('theta', theta), ('q', q), ('w', w), ('u', u),
                                    ('z_d', z_d)))
         dt = _positive('dt', dt)
@@ -349,11 +319,11 @@ class DepthPID:
                  Kp_theta: float = 1.0, Kd_theta: float = 3.0,
                  theta_max: float = math.radians(15), delta_max: float = math.radians(20),
                  int_band: float = 1.0):
-        self.Kp_z = _finite('Kp_z', Kp_z)
-        self.Ki_z = _finite('Ki_z', Ki_z)
-        self.Kd_z = _finite('Kd_z', Kd_z)
-        self.Kp_theta = _finite('Kp_theta', Kp_theta)
-        self.Kd_theta = _finite('Kd_theta', Kd_theta)
+        self.Kp_z = number('Kp_z', Kp_z)
+        self.Ki_z = number('Ki_z', Ki_z)
+        self.Kd_z = number('Kd_z', Kd_z)
+        self.Kp_theta = number('Kp_theta', Kp_theta)
+        self.Kd_theta = number('Kd_theta', Kd_theta)
         if min(self.Kp_z, self.Ki_z, self.Kd_z, self.Kp_theta, self.Kd_theta) < 0.0:
             raise ValueError('PID gains must be >= 0')
         self.theta_max = _positive('theta_max', theta_max)
@@ -368,7 +338,7 @@ class DepthPID:
     def update(self, z: float, theta: float, q: float, w: float, u: float, z_d: float,
                dt: float) -> float:
         """Stern-plane command (rad, saturated); same signature as DepthSlidingMode."""
-        z, theta, q, w, u, z_d = (_finite(n, v) for n, v in
+        z, theta, q, w, u, z_d = (number(n, v) for n, v in
                                   (('z', z), ('theta', theta), ('q', q), ('w', w), ('u', u),
                                    ('z_d', z_d)))
         dt = _positive('dt', dt)
