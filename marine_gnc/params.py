@@ -78,9 +78,11 @@ class ParamSpec:
 
 
 def n_values(n: tuple[int, ...], positive: bool = False, nonneg: bool = False,
-             hi: Iterable[float] | None = None, unit: str = '') -> Validator:
+             hi: Iterable[float] | None = None, unit: str = '',
+             negative: bool = False) -> Validator:
     """Validator: a list with one of the lengths ``n`` (and positive / non-negative values;
-    ``hi``: each value at most its entry, a physical range)."""
+    ``hi``: each value at most its entry, a physical range; ``negative``: negative values,
+    e.g. stable poles)."""
     top = None if hi is None else [float(x) for x in hi]
 
     def check(v):
@@ -90,6 +92,8 @@ def n_values(n: tuple[int, ...], positive: bool = False, nonneg: bool = False,
             return 'values must be positive'
         if nonneg and min(v) < 0:
             return 'values must be non-negative'
+        if negative and max(v) >= 0:
+            return 'values must be negative (stable poles)'
         if top is not None and any(x > b for x, b in zip(v, top)):
             shown = ', '.join(f'{b:.6g}' for b in top)
             return f'values must be at most [{shown}]{" " + unit if unit else ""}'

@@ -54,3 +54,66 @@ def vec3(name: str, value) -> np.ndarray:
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ValueError(f'{name} must be a finite scalar or 3-vector, got {value!r}')
     return a
+
+
+def finite_number(name: str, value) -> float:
+    """``value`` as a finite float (a bool is refused), else ValueError ``<name> must be a
+    number`` / ``<name> must be finite``."""
+    if isinstance(value, bool):
+        raise ValueError(f'{name} must be a number, got {value!r}')
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a number, got {value!r}') from None
+    if not np.isfinite(f):
+        raise ValueError(f'{name} must be finite, got {value!r}')
+    return f
+
+
+def positive_finite(name: str, value) -> float:
+    """``float(value)`` if finite and > 0, else ValueError ``<name> must be > 0 and finite``
+    (``float()``'s own error for a value that is no number)."""
+    x = float(value)
+    if not (math.isfinite(x) and x > 0.0):
+        raise ValueError(f'{name} must be > 0 and finite, got {x}')
+    return x
+
+
+def positive_numbers(**values: float) -> None:
+    """Each keyword a finite int or float > 0, else ValueError ``<key> must be positive and
+    finite`` for the first one that is not."""
+    for k, v in values.items():
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f'{k} must be positive and finite, got {v!r}')
+
+
+def finite_matrix(name: str, value,
+                  shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+    """``value`` as a finite 2-D float array (a scalar or 1-D vector becomes a 1 x n matrix)
+    of ``shape`` (None entries: any size), else ValueError naming ``name``."""
+    X = np.atleast_2d(np.asarray(value, dtype=float))
+    if X.ndim != 2:
+        raise ValueError(f'{name} must be a matrix, got {X.ndim} dimensions')
+    if not np.all(np.isfinite(X)):
+        raise ValueError(f'{name} contains NaN or Inf')
+    if shape is not None:
+        for k, want in enumerate(shape):
+            if want is not None and X.shape[k] != want:
+                raise ValueError(f'{name} must have shape {tuple(s or "n" for s in shape)}, '
+                                 f'got {X.shape}')
+    return X
+
+
+def shaped_array(name: str, value, shape: tuple[int | None, ...]) -> np.ndarray:
+    """``value`` as a finite float array with ``len(shape)`` dimensions of ``shape`` (None
+    entries: any size; a 1-D vector is taken as the column of an (n, 1) shape), else
+    ValueError naming ``name``."""
+    X = np.asarray(value, dtype=float)
+    if X.ndim == 1 and len(shape) == 2 and shape[1] == 1:
+        X = X.reshape(-1, 1)
+    if X.ndim != len(shape) or any(w is not None and s != w for s, w in zip(X.shape, shape)):
+        raise ValueError(f'{name} must have shape {tuple(w or "n" for w in shape)}, '
+                         f'got {X.shape}')
+    if not np.all(np.isfinite(X)):
+        raise ValueError(f'{name} contains NaN or Inf')
+    return X

@@ -23,20 +23,7 @@ import numpy as np
 import scipy.integrate
 import scipy.linalg
 
-
-def _matrix(name: str, X, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
-    """``X`` as a finite 2-D float array (a scalar or 1-D vector becomes a matrix)."""
-    X = np.atleast_2d(np.asarray(X, dtype=float))
-    if X.ndim != 2:
-        raise ValueError(f'{name} must be a matrix, got {X.ndim} dimensions')
-    if not np.all(np.isfinite(X)):
-        raise ValueError(f'{name} contains NaN or Inf')
-    if shape is not None:
-        for k, want in enumerate(shape):
-            if want is not None and X.shape[k] != want:
-                raise ValueError(f'{name} must have shape {tuple(s or "n" for s in shape)}, '
-                                 f'got {X.shape}')
-    return X
+from marine_gnc.validation import finite_matrix, finite_number
 
 
 def _symmetric(name: str, X: np.ndarray) -> np.ndarray:
@@ -64,9 +51,9 @@ def rank(X, tol: float | None = None) -> int:
 
 def ctrb(A, B) -> np.ndarray:
     """Controllability matrix [B, AB, ..., A^(n-1) B] (Definition 13.1)."""
-    A = _matrix('A', A)
+    A = finite_matrix('A', A)
     n = A.shape[0]
-    B = _matrix('B', B, (n, None))
+    B = finite_matrix('B', B, (n, None))
     blocks = [B]
     for _ in range(n - 1):
         blocks.append(A @ blocks[-1])
@@ -75,9 +62,9 @@ def ctrb(A, B) -> np.ndarray:
 
 def obsv(A, C) -> np.ndarray:
     """Observability matrix [C; CA; ...; C A^(n-1)]."""
-    A = _matrix('A', A)
+    A = finite_matrix('A', A)
     n = A.shape[0]
-    C = _matrix('C', C, (None, n))
+    C = finite_matrix('C', C, (None, n))
     blocks = [C]
     for _ in range(n - 1):
         blocks.append(blocks[-1] @ A)
@@ -93,9 +80,9 @@ def is_stabilizable(A, B) -> tuple[bool, list[complex]]:
         Whether (A, B) is stabilizable, and the unstable or marginal eigenvalues that are not
         controllable.
     """
-    A = _matrix('A', A)
+    A = finite_matrix('A', A)
     n = A.shape[0]
-    B = _matrix('B', B, (n, None))
+    B = finite_matrix('B', B, (n, None))
     bad = []
     for lam in np.linalg.eigvals(A):
         if lam.real >= -1e-12 * max(1.0, abs(lam)):
@@ -106,16 +93,16 @@ def is_stabilizable(A, B) -> tuple[bool, list[complex]]:
 
 def _system(A, B) -> tuple[np.ndarray, np.ndarray]:
     """A (n x n) and B (n x m) of x_dot = A x + B u, checked."""
-    A = _matrix('A', A)
+    A = finite_matrix('A', A)
     n = A.shape[0]
     if A.shape != (n, n):
         raise ValueError(f'A must be square, got {A.shape}')
-    return A, _matrix('B', B, (n, None))
+    return A, finite_matrix('B', B, (n, None))
 
 
 def _input_weight(R, m: int) -> np.ndarray:
     """R (m x m), symmetric positive definite."""
-    R = _symmetric('R', _matrix('R', R, (m, m)))
+    R = _symmetric('R', finite_matrix('R', R, (m, m)))
     if np.linalg.eigvalsh(R).min() <= 0:
         raise ValueError('R must be positive definite')
     return R
@@ -124,7 +111,7 @@ def _input_weight(R, m: int) -> np.ndarray:
 def _check_lq(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     A, B = _system(A, B)
     n, m = B.shape
-    Q = _symmetric('Q', _matrix('Q', Q, (n, n)))
+    Q = _symmetric('Q', finite_matrix('Q', Q, (n, n)))
     R = _input_weight(R, m)
     return A, B, _psd('Q', Q), R
 
@@ -184,7 +171,7 @@ def are_residual(A, B, Q, R, P) -> float:
     four terms, so 1e-8 means eight correct digits relative to the size of the terms.
     """
     A, B, Q, R = _check_lq(A, B, Q, R)
-    P = _matrix('P', P, A.shape)
+    P = finite_matrix('P', P, A.shape)
     terms = (P @ A, A.T @ P, -P @ B @ np.linalg.solve(R, B.T @ P), Q)
     scale = sum(np.linalg.norm(t, 'fro') for t in terms)
     if scale == 0.0:
@@ -213,21 +200,21 @@ def lqtracker(A, B, C, Q, R, E=None):
     (G1, G2, G3)
         Gains of shape (m, n), (m, p) and (m, q); G3 is None when E is None.
     """
-    A = _matrix('A', A)
+    A = finite_matrix('A', A)
     n = A.shape[0]
-    C = _matrix('C', C, (None, n))
+    C = finite_matrix('C', C, (None, n))
     p = C.shape[0]
-    Q = _symmetric('Q', _matrix('Q', Q, (p, p)))
+    Q = _symmetric('Q', finite_matrix('Q', Q, (p, p)))
     _, P, _ = lqr(A, B, C.T @ Q @ C, R)
-    B = _matrix('B', B, (n, None))
-    R = _matrix('R', R)
+    B = finite_matrix('B', B, (n, None))
+    R = finite_matrix('R', R)
     G1 = -np.linalg.solve(R, B.T @ P)
     # (A + B G1)^-T X is computed as a solve with (A + B G1)^T instead of an explicit inverse.
     AcT = (A + B @ G1).T
     G2 = -np.linalg.solve(R, B.T @ np.linalg.solve(AcT, C.T @ Q))
     G3 = None
     if E is not None:
-        E = _matrix('E', E, (n, None))
+        E = finite_matrix('E', E, (n, None))
         G3 = np.linalg.solve(R, B.T @ np.linalg.solve(AcT, P @ E))
     return G1, G2, G3
 
@@ -255,8 +242,8 @@ def dp_lq_model(M, D, T_thr) -> DPModel:
     T_thr : float or (3,) array_like
         Thruster time constants in surge, sway and yaw (s); A_thr = -diag(1/T) (13.154).
     """
-    M = _matrix('M', M, (3, 3))
-    D = _matrix('D', D, (3, 3))
+    M = finite_matrix('M', M, (3, 3))
+    D = finite_matrix('D', D, (3, 3))
     T = np.broadcast_to(np.asarray(T_thr, dtype=float), (3,)).copy()
     if not np.all(np.isfinite(T)) or np.any(T <= 0):
         raise ValueError(f'thruster time constants must be finite and positive, got {T}')
@@ -283,18 +270,6 @@ def dp_lq_model(M, D, T_thr) -> DPModel:
 # backwards from their terminal conditions.
 
 Signal = Callable[[float], object]
-
-
-def _number(name: str, v) -> float:
-    if isinstance(v, bool):
-        raise ValueError(f'{name} must be a number, got {v!r}')
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {v!r}') from None
-    if not np.isfinite(f):
-        raise ValueError(f'{name} must be finite, got {v!r}')
-    return f
 
 
 def _signal(name: str, f: Signal | None, dim: int, times) -> Signal | None:
@@ -458,7 +433,7 @@ class LQFiniteHorizon:
         """
         A, B, C, Q, R, E = self.A, self.B, self.C, self.Q, self.R, self.E
         n, m = B.shape
-        x0 = _matrix('x0', np.asarray(x0, dtype=float).reshape(1, -1), (1, n))[0]
+        x0 = finite_matrix('x0', np.asarray(x0, dtype=float).reshape(1, -1), (1, n))[0]
         law = self.u if control is None else control
         t0, T = float(self.t[0]), float(self.t[-1])
         t_eval = self.t if t_eval is None else np.asarray(t_eval, dtype=float)
@@ -558,34 +533,34 @@ def lq_finite_horizon(A, B, C, Q, R, T: float, *, Qf=None, E=None, x_d: Signal |
     """
     A, B = _system(A, B)
     n, m = B.shape
-    C = _matrix('C', C, (None, n))
+    C = finite_matrix('C', C, (None, n))
     p = C.shape[0]
-    Q = _psd('Q', _symmetric('Q', _matrix('Q', Q, (p, p))))
+    Q = _psd('Q', _symmetric('Q', finite_matrix('Q', Q, (p, p))))
     R = _input_weight(R, m)
     if Qf is None:
         Qf = np.zeros((p, p))
     else:
-        Qf = _psd('Qf', _symmetric('Qf', _matrix('Qf', Qf, (p, p))))
-    t0 = _number('t0', t0)
-    T = _number('T', T)
+        Qf = _psd('Qf', _symmetric('Qf', finite_matrix('Qf', Qf, (p, p))))
+    t0 = finite_number('t0', t0)
+    T = finite_number('T', T)
     if T <= t0:
         raise ValueError(f'the final time T = {T:g} must be after t0 = {t0:g}')
     if w is not None and E is None:
         raise ValueError('a disturbance w needs its matrix E (x_dot = A x + B u + E w)')
-    E = np.zeros((n, 0)) if E is None else _matrix('E', E, (n, None))
+    E = np.zeros((n, 0)) if E is None else finite_matrix('E', E, (n, None))
     q = E.shape[1]
     times = (t0, 0.5 * (t0 + T), T)
     xd = _signal('x_d', x_d, n, times)
     wf = _signal('w', w, q, times)
     for name, v in (('rtol', rtol), ('atol', atol)):
-        if not (_number(name, v) > 0):
+        if not (finite_number(name, v) > 0):
             raise ValueError(f'{name} must be positive, got {v}')
     if t_eval is None:
         if isinstance(num, bool) or not isinstance(num, (int, np.integer)) or num < 2:
             raise ValueError(f'num must be an integer >= 2, got {num!r}')
         grid = np.linspace(t0, T, int(num))
     else:
-        grid = _matrix('t_eval', np.asarray(t_eval, dtype=float).reshape(1, -1))[0]
+        grid = finite_matrix('t_eval', np.asarray(t_eval, dtype=float).reshape(1, -1))[0]
         if grid.size < 1 or np.any(np.diff(grid) <= 0) or grid[0] < t0 or grid[-1] > T:
             raise ValueError(f't_eval must be increasing within [{t0:g}, {T:g}]')
 

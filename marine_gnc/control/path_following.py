@@ -30,6 +30,7 @@ import math
 import numpy as np
 
 from marine_gnc.kinematics import ssa
+from marine_gnc.validation import positive_finite
 
 #: Controller model of the CS2 experiment, Section 13.3.12
 M_CS2 = np.array([[25.8, 0.0, 0.0], [0.0, 33.8, 1.0115], [0.0, 1.0115, 2.76]])
@@ -89,8 +90,7 @@ class LosBackstepping:
                 or not np.all(np.isfinite(N)):
             raise ValueError('M and N must be finite 3x3 matrices')
         for k, v in (('c', c), ('k1', k1), ('k2', k2), ('k3', k3)):
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f'{k} must be > 0 and finite, got {v}')
+            positive_finite(k, v)
         if not (math.isfinite(N_delta) and N_delta != 0.0 and math.isfinite(Y_delta)):
             raise ValueError('N_delta must be finite and non-zero, Y_delta finite')
         if not 0.0 <= thrust_deduction < 1.0:

@@ -40,7 +40,8 @@ from scipy.signal import place_poles
 
 from marine_gnc.control.lq import lqtracker
 from marine_gnc.kinematics import ssa
-from marine_gnc.params import ParamSpec, Registry
+from marine_gnc.params import n_values, ParamSpec, Registry
+from marine_gnc.validation import shaped_array
 
 #: State names of the RRD model (13.106), in order.
 STATES = ('v', 'p', 'r', 'phi', 'psi')
@@ -54,18 +55,6 @@ C_ROLL = np.array([0.0, 0.0, 0.0, 1.0, 0.0])
 C_YAW = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
 
 
-def _mat(name: str, X, shape: tuple[int | None, ...]) -> np.ndarray:
-    X = np.asarray(X, dtype=float)
-    if X.ndim == 1 and len(shape) == 2 and shape[1] == 1:
-        X = X.reshape(-1, 1)
-    if X.ndim != len(shape) or any(w is not None and s != w for s, w in zip(X.shape, shape)):
-        raise ValueError(f'{name} must have shape {tuple(w or "n" for w in shape)}, '
-                         f'got {X.shape}')
-    if not np.all(np.isfinite(X)):
-        raise ValueError(f'{name} contains NaN or Inf')
-    return X
-
-
 def _weight(name: str, W, n: int, definite: bool) -> np.ndarray:
     """A weight matrix from a scalar, a diagonal (n,) or an (n, n) matrix, checked."""
     W = np.asarray(W, dtype=float)
@@ -73,7 +62,7 @@ def _weight(name: str, W, n: int, definite: bool) -> np.ndarray:
         W = W * np.eye(n)
     elif W.ndim == 1:
         W = np.diag(W)
-    W = _mat(name, W, (n, n))
+    W = shaped_array(name, W, (n, n))
     if np.abs(W - W.T).max() > 1e-10 * max(1.0, np.abs(W).max()):
         raise ValueError(f'{name} must be symmetric')
     lam = np.linalg.eigvalsh(0.5 * (W + W.T)).min()
@@ -128,9 +117,9 @@ class RRDGains:
     @classmethod
     def from_G(cls, G1, G2=None) -> 'RRDGains':
         """Gains of (13.126) from G1 (1, 5) (and G2 (1, 4), checked against g15 = -g24)."""
-        g = _mat('G1', G1, (1, 5))[0]
+        g = shaped_array('G1', G1, (1, 5))[0]
         if G2 is not None:
-            g24 = _mat('G2', G2, (1, 4))[0, 3]
+            g24 = shaped_array('G2', G2, (1, 4))[0, 3]
             if not math.isclose(g24, -g[4], rel_tol=1e-6, abs_tol=1e-12):
                 raise ValueError(f'g24 = {g24:.6g} differs from -g15 = {-g[4]:.6g}')
         return cls(Kv=float(-g[0]), Kp=float(-g[4]), Kd=float(-g[2]), Kr1=float(-g[1]),
@@ -154,8 +143,8 @@ class RRDDesign:
 
 
 def _check_model(A, B) -> tuple[np.ndarray, np.ndarray]:
-    A = _mat('A', A, (5, 5))
-    B = _mat('B', B, (5, None))
+    A = shaped_array('A', A, (5, 5))
+    B = shaped_array('B', B, (5, None))
     return A, B
 
 
@@ -180,7 +169,7 @@ def lq_rrd(A, B, Q=(10000.0, 1000.0, 10.0, 1.0), R=5.0, C=C_RRD) -> RRDDesign:
     """
     A, B = _check_model(A, B)
     m = B.shape[1]
-    C = _mat('C', C, (None, 5))
+    C = shaped_array('C', C, (None, 5))
     Qm = _weight('Q', Q, C.shape[0], definite=False)
     Rm = _weight('R', R, m, definite=True)
     G1, G2, _ = lqtracker(A, B, C, Qm, Rm)
@@ -237,8 +226,8 @@ def fin_rudder_lq(A, B_u, Q, R_f, K=None, C=C_RRD) -> RRDDesign:
     angles). A fin-only design is this function with the rudder columns left out of B_u (and
     a C without the psi row, since fins cannot steer).
     """
-    A = _mat('A', A, (5, 5))
-    B_u = _mat('B_u', B_u, (5, None))
+    A = shaped_array('A', A, (5, 5))
+    B_u = shaped_array('B_u', B_u, (5, None))
     r = B_u.shape[1]
     Rf = _weight('R_f', R_f, r, definite=True)
     Km = np.eye(r) if K is None else _weight('K', np.atleast_1d(K), r, definite=False)
@@ -299,13 +288,13 @@ def force_lq(A, M, T, K, Q, R_f, C=C_RRD) -> ForceDesign:
     A : (5, 5) model; M : (3, 3) inertia of [v, p, r]; T : (3, r) actuator configuration;
     K : (r,) or (r, r) force coefficients; Q : output weight; R_f : (r,) or (r, r) force weight.
     """
-    A = _mat('A', A, (5, 5))
-    M = _mat('M', M, (3, 3))
-    T = _mat('T', T, (3, None))
+    A = shaped_array('A', A, (5, 5))
+    M = shaped_array('M', M, (3, 3))
+    T = shaped_array('T', T, (3, None))
     r = T.shape[1]
     Rf = _weight('R_f', R_f, r, definite=True)
     Km = np.diag(np.broadcast_to(np.asarray(K, dtype=float), (r,))) \
-        if np.asarray(K).ndim < 2 else _mat('K', K, (r, r))
+        if np.asarray(K).ndim < 2 else shaped_array('K', K, (r, r))
     if np.linalg.matrix_rank(Km) < r:
         raise ValueError('K must be invertible (nonzero force coefficients)')
     Tp = weighted_pinv(T, Rf)
@@ -334,10 +323,10 @@ def closed_loop_matrix(A, B, G1, T_l: float = 0.0, T_h: float = 0.0, Ki=0.0,
     u_i = h_l(s) (G1c_i x - Ki_i z) + h_h(s) G1r_i x (13.127), with G1c, G1r the course and
     roll parts of G1 (13.128)-(13.129), h_l (13.123) and h_h (13.122).
     """
-    A = _mat('A', A, (5, 5))
-    B = _mat('B', B, (5, None))
+    A = shaped_array('A', A, (5, 5))
+    B = shaped_array('B', B, (5, None))
     m = B.shape[1]
-    G1 = _mat('G1', G1, (m, 5))
+    G1 = shaped_array('G1', G1, (m, 5))
     Ki = np.broadcast_to(np.asarray(Ki, dtype=float), (m,))
     Gc, Gr = _split(G1)
     if not roll:
@@ -430,8 +419,8 @@ class RollDampingController:
                  ramp_time: float = 0.0):
         G1 = np.atleast_2d(np.asarray(G1, dtype=float))
         m = G1.shape[0]
-        self.G1 = _mat('G1', G1, (m, 5))
-        self.G2 = _mat('G2', np.atleast_2d(G2), (m, 4))
+        self.G1 = shaped_array('G1', G1, (m, 5))
+        self.G2 = shaped_array('G2', np.atleast_2d(G2), (m, 4))
         self.Gc, self.Gr = _split(self.G1)
         self.u_max = np.broadcast_to(np.asarray(u_max, dtype=float), (m,)).copy()
         if not np.all(self.u_max > 0):
@@ -594,7 +583,7 @@ def fin_only_design(A, B, b_fin, Q=(10000.0, 1000.0, 10.0, 1.0), R=5.0,
     """
     from marine_gnc.control.lq import lqr
     A, B = _check_model(A, B)
-    b_fin = _mat('b_fin', b_fin, (5,))
+    b_fin = shaped_array('b_fin', b_fin, (5,))
     rud = lq_rrd(A, B[:, :1], Q, R)
     Qf = _weight('Q_fin', Q_fin, 2, definite=False)
     Rf = _weight('R_fin', R_fin, 1, definite=True)
@@ -621,33 +610,11 @@ REGISTRY = Registry('RRD')
 MODES = ('rudder', 'fin', 'fin_rudder')
 
 
-def _n_values(n: int, positive: bool = False, negative: bool = False):
-    def check(v):
-        if len(v) != n:
-            return f'needs {n} values, got {len(v)}'
-        if positive and min(v) <= 0:
-            return 'values must be positive'
-        if negative and max(v) >= 0:
-            return 'values must be negative (stable poles)'
-        return None
-    return check
-
-
-def _nonneg(n: int):
-    def check(v):
-        if len(v) != n:
-            return f'needs {n} values, got {len(v)}'
-        if min(v) < 0:
-            return 'values must be >= 0'
-        return None
-    return check
-
-
 Q_SPEC = ParamSpec('Q', [10000.0, 1000.0, 10.0, 1.0], 'LQ weight on [p, r, phi, psi - psi_d]',
-                   validator=_nonneg(4))
+                   validator=n_values((4,), nonneg=True))
 R_SPEC = ParamSpec('R', 5.0, 'LQ weight on the rudder angle (Example 13.3: 5; must be > 0)')
 FIN_Q_SPEC = ParamSpec('fin.Q', [10000.0, 10.0], 'fin-only mode: LQ weight on [p, phi]',
-                       validator=_nonneg(2))
+                       validator=n_values((2,), nonneg=True))
 FIN_R_SPEC = ParamSpec('fin.R', 5.0, 'fin weight (fin-only: on the fin angle; fin_rudder: '
                        'R_f of the fin)')
 
@@ -716,7 +683,7 @@ class PolePlacementRRD(RRDLaw):
                   lo=0.0, hi=10.0),
         ParamSpec('pole.yaw_poles', [-0.016, -0.026, -0.131],
                   'pole placement: poles of the (v, r, psi) subsystem (rad/s)', 'rad/s',
-                  validator=_n_values(3, negative=True)),
+                  validator=n_values((3,), negative=True)),
     )
 
     @classmethod

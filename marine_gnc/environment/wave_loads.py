@@ -32,13 +32,9 @@ import math
 
 import numpy as np
 
+from marine_gnc.validation import positive_numbers
+
 G = 9.81
-
-
-def _positive(**kw: float) -> None:
-    for k, v in kw.items():
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ValueError(f'{k} must be positive and finite, got {v!r}')
 
 
 def modified_pm(omega, Hs: float, Tp: float) -> np.ndarray:
@@ -47,7 +43,7 @@ def modified_pm(omega, Hs: float, Tp: float) -> np.ndarray:
     S = A omega^-5 exp(-B omega^-4), A = 4 pi^3 Hs^2 / Tz^4, B = 16 pi^3 / Tz^4, with the
     zero-crossing period Tz = Tp / 1.408 (peak period Tp = T0). Its m0 is Hs^2 / 16.
     """
-    _positive(Hs=Hs, Tp=Tp)
+    positive_numbers(Hs=Hs, Tp=Tp)
     w = np.asarray(omega, dtype=float)
     Tz = Tp / 1.408
     A = 4.0 * math.pi ** 3 * Hs ** 2 / Tz ** 4
@@ -64,7 +60,7 @@ def jonswap(omega, Hs: float, Tp: float, gamma: float = 3.3) -> np.ndarray:
     Y = exp(-((0.191 omega T1 - 1) / (sqrt(2) sigma))^2), sigma = 0.07 for omega <= 5.24/T1
     else 0.09, with the mean period T1 = 0.834 Tp.
     """
-    _positive(Hs=Hs, Tp=Tp, gamma=gamma)
+    positive_numbers(Hs=Hs, Tp=Tp, gamma=gamma)
     w = np.asarray(omega, dtype=float)
     T1 = 0.834 * Tp
     sigma = np.where(w <= 5.24 / T1, 0.07, 0.09)
@@ -86,7 +82,7 @@ def encounter_frequency(omega, U: float, beta: float) -> np.ndarray:
 
 def roll_restoring(rho: float, nabla: float, GM_T: float, g: float = G) -> float:
     """Hydrostatic roll stiffness rho g nabla GM_T (N m/rad)."""
-    _positive(rho=rho, nabla=nabla, GM_T=GM_T, g=g)
+    positive_numbers(rho=rho, nabla=nabla, GM_T=GM_T, g=g)
     return rho * g * nabla * GM_T
 
 
@@ -111,7 +107,7 @@ class WaveRollMoment:
                  band: tuple[float, float] | None = None, gain: float = 1.0):
         if spectrum not in SPECTRA:
             raise ValueError(f'spectrum must be one of {sorted(SPECTRA)}, got {spectrum!r}')
-        _positive(Tp=Tp, restoring=restoring)
+        positive_numbers(Tp=Tp, restoring=restoring)
         if not (math.isfinite(Hs) and Hs >= 0.0):
             raise ValueError(f'Hs must be >= 0 and finite, got {Hs!r}')
         if not (isinstance(n, int) and n >= 1):

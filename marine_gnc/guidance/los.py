@@ -42,6 +42,7 @@ import math
 import numpy as np
 
 from marine_gnc.kinematics import ssa
+from marine_gnc.validation import positive_finite
 
 METHODS = ('lookahead', 'enclosure', 'ilos')
 SWITCHING = ('circle', 'along_track', 'both')
@@ -166,13 +167,6 @@ class LosOutput:
     delta: float
 
 
-def _positive(name: str, x: float) -> float:
-    x = float(x)
-    if not (math.isfinite(x) and x > 0.0):
-        raise ValueError(f'{name} must be > 0 and finite, got {x}')
-    return x
-
-
 def track_errors(p: np.ndarray, p_k: np.ndarray, alpha: float) -> tuple[float, float]:
     """Along-track s and cross-track e of position p for a leg starting at p_k (10.55)."""
     ca, sa = math.cos(alpha), math.sin(alpha)
@@ -241,7 +235,7 @@ class LosGuidance:
         if new['switching'] not in SWITCHING:
             raise ValueError(f'switching must be one of {SWITCHING}, got {new["switching"]!r}')
         for k in ('lookahead', 'radius', 'acceptance_radius'):
-            new[k] = _positive(k, new[k])
+            new[k] = positive_finite(k, new[k])
         for k in ('along_track_margin', 'sigma'):
             new[k] = float(new[k])
             if not (math.isfinite(new[k]) and new[k] >= 0.0):

@@ -31,6 +31,7 @@ import numpy as np
 from marine_gnc.config import ConfigError, Section
 from marine_gnc.kinematics import ssa
 from marine_gnc.models.craft import ActuatorSpec, Craft
+from marine_gnc.validation import finite_array
 
 #: Indices into the state vector.
 IU, IV, IR, IN, IE, IPSI, IP, IPHI, INS = range(9)
@@ -43,15 +44,6 @@ _NONLIN = ('vvv', 'rrr', 'vvr', 'vrr', 'vvphi', 'vphiphi', 'rrphi', 'rphiphi')
 _X_KEYS = ('uu', 'vr', 'rr', 'phiphi', 'vv')
 _PR_KEYS = ('kk', 'epsilon', 'xR', 'wp', 'tau', 'xp', 'cpv', 'cpr', 'ga', 'cRr', 'cRrrr',
             'cRrrv', 'cRX', 'aH', 'zR', 'xH')
-
-
-def _finite(name: str, a, shape: tuple) -> np.ndarray:
-    arr = np.asarray(a, dtype=float)
-    if arr.shape != shape:
-        raise ValueError(f'{name} must have shape {shape}, got {arr.shape}')
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f'{name} must be finite')
-    return arr
 
 
 class ContainerShip(Craft):
@@ -165,8 +157,8 @@ class ContainerShip(Craft):
         ``n`` is the initial shaft speed (rad/s); default: the trim speed for ``nu[0]``
         (straight ahead, calm water), so the ship starts in equilibrium.
         """
-        eta = _finite('eta', eta, (6,))
-        nu = _finite('nu', nu, (6,))
+        eta = finite_array('eta', eta, (6,))
+        nu = finite_array('nu', nu, (6,))
         x = np.zeros(NX)
         x[[IU, IV, IR, IP]] = nu[[0, 1, 5, 3]]
         x[[IN, IE, IPSI, IPHI]] = eta[[0, 1, 5, 3]]

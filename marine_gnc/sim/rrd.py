@@ -17,8 +17,9 @@ import math
 
 import numpy as np
 
-from marine_gnc.control.rrd import FinPair, RollDampingController, _mat
+from marine_gnc.control.rrd import FinPair, RollDampingController
 from marine_gnc.kinematics import ssa
+from marine_gnc.validation import shaped_array
 
 
 class Servo:
@@ -80,8 +81,8 @@ def simulate_linear(A, B, E, controller: RollDampingController, load, T_end: flo
     ``roll_on(t)`` (optional) switches the roll feedback during the run.
     """
     from scipy.linalg import expm
-    A = _mat('A', A, (5, 5))
-    B = _mat('B', B, (5, None))
+    A = shaped_array('A', A, (5, 5))
+    B = shaped_array('B', B, (5, None))
     m = B.shape[1]
     E = np.asarray(E, dtype=float).reshape(5, -1)
     nw = E.shape[1]
