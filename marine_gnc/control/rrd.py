@@ -38,6 +38,7 @@ from typing import Sequence
 import numpy as np
 from scipy.signal import place_poles
 
+from marine_gnc.allocation.pinv import generalized_inverse
 from marine_gnc.control.lq import lqtracker
 from marine_gnc.kinematics import ssa
 from marine_gnc.params import n_values, ParamSpec, Registry
@@ -236,20 +237,6 @@ def fin_rudder_lq(A, B_u, Q, R_f, K=None, C=C_RRD) -> RRDDesign:
     return lq_rrd(A, B_u, Q, Km.T @ Rf @ Km, C)
 
 
-def weighted_pinv(T, W=None) -> np.ndarray:
-    """Generalized inverse T_w^+ = W^-1 T^T (T W^-1 T^T)^-1 (Section 12.3), for rank T = n."""
-    T = np.atleast_2d(np.asarray(T, dtype=float))
-    n, r = T.shape
-    if not np.all(np.isfinite(T)):
-        raise ValueError('T contains NaN or Inf')
-    Wm = np.eye(r) if W is None else _weight('W', W, r, definite=True)
-    if np.linalg.matrix_rank(T) < n:
-        raise ValueError(f'T must have full row rank {n} (the craft must be fully actuated, '
-                         f'r >= n), rank is {np.linalg.matrix_rank(T)}')
-    WiTt = np.linalg.solve(Wm, T.T)
-    return WiTt @ np.linalg.inv(T @ WiTt)
-
-
 @dataclass(frozen=True)
 class ForceDesign:
     """Energy-optimal design on tau (13.143)-(13.146) and its allocation (13.140)."""
@@ -297,7 +284,10 @@ def force_lq(A, M, T, K, Q, R_f, C=C_RRD) -> ForceDesign:
         if np.asarray(K).ndim < 2 else shaped_array('K', K, (r, r))
     if np.linalg.matrix_rank(Km) < r:
         raise ValueError('K must be invertible (nonzero force coefficients)')
-    Tp = weighted_pinv(T, Rf)
+    if np.linalg.matrix_rank(T) < 3:
+        raise ValueError(f'T must have full row rank 3 (the craft must be fully actuated, '
+                         f'r >= n), rank is {np.linalg.matrix_rank(T)}')
+    Tp = generalized_inverse(T, Rf)
     R_tau = Tp.T @ Rf @ Tp
     B_tau = np.vstack((np.linalg.inv(M), np.zeros((2, 3))))
     d = lq_rrd(A, B_tau, Q, 0.5 * (R_tau + R_tau.T), C)
