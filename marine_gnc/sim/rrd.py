@@ -4,8 +4,9 @@ runs and the figures.
 - :func:`simulate_linear`: the linear model (13.134) x_dot = A x + B u + E w with exact ZOH
   steps,
 - :func:`simulate_craft`: the nonlinear container ship (RK4), fins through their roll moment,
-- :class:`Servo`: a small rate/magnitude servo for the linear model and the fins, which are
-  no actuator of the craft; :class:`RollRecord`: the time series of a run.
+- :class:`Servo`: the craft's servo model (rate and magnitude limits, no lag) for the linear
+  model and the fins, which are no actuator of the craft; :class:`RollRecord`: the time series
+  of a run.
 
 The controller is :class:`marine_gnc.control.rrd.RollDampingController`. Pure numpy/scipy.
 """
@@ -19,22 +20,23 @@ import numpy as np
 
 from marine_gnc.control.rrd import FinPair, RollDampingController
 from marine_gnc.kinematics import ssa
+from marine_gnc.models.craft import ActuatorServo, rk4
 from marine_gnc.validation import shaped_array
 
 
-class Servo:
-    """Rate- and magnitude-limited servo (moves at most rate_max * dt toward the command)."""
+class Servo(ActuatorServo):
+    """Rate- and magnitude-limited servo without lag, limits +-``u_max``: the craft's servo
+    model (:class:`~marine_gnc.models.craft.ActuatorServo`, which moves at most
+    rate_max * dt toward the clipped command) built from limits instead of actuator specs,
+    for the linear model and the fins, which are no actuator of the craft."""
 
     def __init__(self, u_max, rate_max):
-        self.u_max = np.atleast_1d(np.asarray(u_max, dtype=float))
-        self.rate = np.broadcast_to(np.asarray(rate_max, dtype=float), self.u_max.shape)
-        self.u = np.zeros_like(self.u_max)
-
-    def step(self, cmd, dt: float) -> np.ndarray:
-        """Move toward the clipped command by at most rate_max * dt; return the positions."""
-        cmd = np.clip(np.asarray(cmd, dtype=float), -self.u_max, self.u_max)
-        self.u = self.u + np.clip(cmd - self.u, -self.rate * dt, self.rate * dt)
-        return self.u.copy()
+        hi = np.atleast_1d(np.asarray(u_max, dtype=float))
+        self.specs = ()
+        self.lo, self.hi = -hi, hi
+        self.rate = np.broadcast_to(np.asarray(rate_max, dtype=float), hi.shape)
+        self.T = np.zeros_like(hi)
+        self.u = np.zeros_like(hi)
 
 
 @dataclass
@@ -123,7 +125,6 @@ def simulate_craft(craft, controller: RollDampingController, disturbance, T_end:
     With ``fins`` the controller's second input is the fin angle; its moment is added to
     the load (fins are no actuator of the craft model), through a :class:`Servo`.
     """
-    from marine_gnc.models.craft import ActuatorServo, rk4
     from marine_gnc.models.linearize import trim
     from marine_gnc.models import container as cs
     x, u0 = trim(craft, U0)
