@@ -4,7 +4,7 @@ Pure numpy, no ROS. Angles in radians, positions in metres.
 
 Public functions
 ----------------
-ssa, Rz, Rzyx, J_Theta (Tzyx), Smtrx, euler_to_quat, quat_to_euler,
+ssa, Rz, R2, Rzyx, J_Theta (Tzyx), Smtrx, euler_to_quat, quat_to_euler, quat_to_rotation,
 llh_to_ned, ned_to_llh.
 """
 
@@ -50,6 +50,12 @@ def Rz(psi: float) -> np.ndarray:
     """
     c, s = math.cos(psi), math.sin(psi)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def R2(psi: float) -> np.ndarray:
+    """2x2 R(psi) (Fossen (2.66) in the horizontal plane): body (x, y) to NED (N, E), the
+    upper-left block of :func:`Rz` (a C-contiguous copy)."""
+    return Rz(psi)[:2, :2].copy()
 
 
 def Rzyx(phi: float, theta: float, psi: float) -> np.ndarray:

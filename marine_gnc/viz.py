@@ -38,7 +38,7 @@ import numpy as np
 
 from marine_gnc.config import Section, load_yaml, resolve
 from marine_gnc.guidance.los import Route, clean_route
-from marine_gnc.kinematics import ssa
+from marine_gnc.kinematics import R2, ssa
 from marine_gnc.loops.base import OK, WARN, Loop, Status
 from marine_gnc.models.thrusters import ThrusterLayout
 from marine_gnc.params import ParamSpec, check_values
@@ -213,15 +213,9 @@ def hull_centre(xy: np.ndarray) -> np.ndarray:
     return 0.5 * (p[len(p) // 2] + 0.5 * (p[0] + p[-1]))
 
 
-def rotation2(psi: float) -> np.ndarray:
-    """2x2 R(psi) (Fossen (2.66) in the horizontal plane): body (x, y) to NED (N, E)."""
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([[c, -s], [s, c]])
-
-
 def place(xy_body: np.ndarray, eta: np.ndarray) -> np.ndarray:
     """Body points (n, 2) at pose eta = [N, E, psi]: [N, E] + R(psi) xy, as (n, 3), z = 0."""
-    xy = np.asarray(xy_body, dtype=float) @ rotation2(float(eta[2])).T + np.asarray(eta[:2])
+    xy = np.asarray(xy_body, dtype=float) @ R2(float(eta[2])).T + np.asarray(eta[:2])
     return np.column_stack((xy, np.zeros(len(xy))))
 
 
@@ -243,7 +237,7 @@ def thrust_arrows(layout: ThrusterLayout, command: dict, eta: np.ndarray,
     [N, E] + R(psi) [x_i, y_i]; end: start + metres_per_newton R(psi) f_i. Actuators of the
     layout missing from the command, and zero thrust, give no arrow.
     """
-    R = rotation2(float(eta[2]))
+    R = R2(float(eta[2]))
     out = []
     for i, t in enumerate(layout.thrusters):
         if t.name not in command:
