@@ -19,8 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from marine_gnc.kinematics import euler_to_quat, llh_to_ned, ned_to_llh
-from marine_gnc.kinematics import quat_to_rotation as _quat_to_rotation
+from marine_gnc.kinematics import euler_to_quat, llh_to_ned, ned_to_llh, quat_to_rotation
 
 MAP_NED = 'map_ned'
 BASE_FRD = 'base_link_frd'
@@ -113,11 +112,6 @@ def euler_of(R: np.ndarray) -> tuple[float, float, float]:
     return phi, theta, psi
 
 
-def quat_to_rotation(q: Any) -> np.ndarray:
-    """Rotation matrix of a quaternion with fields x, y, z, w (zero norm -> ValueError)."""
-    return _quat_to_rotation(q.x, q.y, q.z, q.w)
-
-
 def attitude_xyzw(x: float, y: float, z: float, w: float, world_ned: bool = True,
                   body_frd: bool = True) -> tuple[float, float, float]:
     """(phi, theta, psi) of ``base_link_frd`` in ``map_ned`` from quaternion components.
@@ -125,7 +119,7 @@ def attitude_xyzw(x: float, y: float, z: float, w: float, world_ned: bool = True
     Exact conversion: R_ned_frd = P R_world_body F with P the ENU->NED and F the FRD->FLU
     permutation where the message uses REP-103 frames.
     """
-    R = _quat_to_rotation(x, y, z, w)
+    R = quat_to_rotation(x, y, z, w)
     if not world_ned:
         R = _ENU_TO_NED @ R
     if not body_frd:
