@@ -342,6 +342,9 @@ class MarkerScene(Loop):
         A hull that cannot be drawn (non-positive length or beam).
     """
 
+    #: time-jump resets (:meth:`Loop.clear_time`)
+    TIME_ATTRS = ('route_stamp',)
+
     def __init__(self, values: dict):
         super().__init__()
         self.values = dict(values)

@@ -24,8 +24,7 @@ from marine_gnc.control import autopilot as ap
 from marine_gnc.control import rrd
 from marine_gnc.loops.allocation import AllocationLoop
 from marine_gnc.loops.autopilot import AutopilotLoop
-from marine_gnc.loops.base import Loop, Refused, Watchdog, is_clock_attribute, \
-    is_stamp_attribute
+from marine_gnc.loops.base import declared, Loop, Refused, Watchdog
 from marine_gnc.loops.dp import VESSEL as VESSEL_SPEC, DPControlLoop, parameter_specs
 from marine_gnc.loops.guidance import PARAMS as GUIDANCE_PARAMS, GuidanceLoop
 from marine_gnc.loops.observer import ObserverLoop
@@ -337,16 +336,17 @@ def test_dp_setpoint_scheduled_on_the_old_time_line_is_dropped():
 
 
 # ----------------------------------------------------------------------------- the rule
-def test_the_naming_rule_finds_every_loops_time_attributes():
-    """What Loop.clear_time resets in each loop class, by the naming rule: every
-    node-clock and stamp attribute the loops keep (a new one that does not follow the rule
-    would show up here as missing from the list)."""
+def test_the_declared_lists_name_every_loops_time_attributes():
+    """What Loop.clear_time resets in each loop class: the node-clock and stamp attributes
+    it declares (CLOCK_ATTRS, TIME_ATTRS) and its watchdogs (a renamed attribute would show
+    up here as missing from the list)."""
     found = {}
     for case in CASES:
         lp = case.build()
+        names = declared(type(lp), 'TIME_ATTRS') | declared(type(lp), 'CLOCK_ATTRS')
         found[case.name] = sorted(
             k for k, v in vars(lp).items()
-            if (is_clock_attribute(k) or is_stamp_attribute(k) or isinstance(v, Watchdog))
+            if (k in names or isinstance(v, Watchdog))
             and (v is None or isinstance(v, (int, float, Watchdog))) and not isinstance(v, bool))
     print('\n' + '\n'.join(f'{k}: {", ".join(v)}' for k, v in found.items()))
     assert found['dp'] == ['bias_first_stamp', 'bias_received', 'bias_stamp',
@@ -376,6 +376,8 @@ def test_defaults_are_recorded_per_instance():
                                   'bias_first_stamp': math.inf}
 
     class Sub(DPControlLoop):
+        TIME_ATTRS = ('extra_stamp',)
+
         def __init__(self, *a: Any):
             super().__init__(*a)
             self.extra_stamp = 7.0

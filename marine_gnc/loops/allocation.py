@@ -168,6 +168,10 @@ class AllocationLoop(Loop):
         A parameter value or allocator setting is refused.
     """
 
+    #: time-jump resets (:meth:`Loop.clear_time`)
+    TIME_ATTRS = ('last_stamp',)
+    CLOCK_ATTRS = ('last_received', 'started')
+
     def __init__(self, vessel: VesselModel | str, values: dict | None = None,
                  now: float = 0.0):
         super().__init__()

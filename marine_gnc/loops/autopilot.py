@@ -270,6 +270,10 @@ class AutopilotLoop(Loop):
         failing heading law or reference model (``law``), or a value out of its range.
     """
 
+    #: time-jump resets (:meth:`Loop.clear_time`)
+    TIME_ATTRS = ('imu_stamp',)
+    CLOCK_ATTRS = ('imu_received', 'odom_received')
+
     def __init__(self, craft_or_vessel: Any, values: dict,
                  log: Callable[[str, str], None] | None = None):
         super().__init__()

@@ -293,34 +293,22 @@ def _is_time(x: Any) -> bool:
     return x is None or (isinstance(x, (int, float)) and not isinstance(x, bool))
 
 
-def is_clock_attribute(name: str) -> bool:
-    """True for the name of an attribute that holds a node-clock time: when an input
-    arrived (``*_received``), when the loop started (``started``, where it is a number)."""
-    return name.endswith(CLOCK_SUFFIXES) or name in CLOCK_NAMES
-
-
-def is_stamp_attribute(name: str) -> bool:
-    """True for the name of an attribute that holds a stamp of the loop's time line: the
-    previous input's (the next step's dt is taken from it: ``state_stamp``, ``imu_stamp``,
-    ``stamp_prev``, ``t_state``, ``t_filter``) or the start of a condition (``good_since``)."""
-    return name.endswith(STAMP_SUFFIXES) or name.startswith(STAMP_PREFIXES)
-
-
-#: the naming rule of the loop core for time-dependent attributes (:meth:`Loop.clear_time`)
-CLOCK_SUFFIXES = ('_received',)
-CLOCK_NAMES = ('started',)
-STAMP_SUFFIXES = ('_stamp', '_since')
-STAMP_PREFIXES = ('stamp_', 't_')
+def declared(cls: type, kind: str) -> frozenset[str]:
+    """The attribute names a loop class declares in ``kind`` (``'TIME_ATTRS'`` or
+    ``'CLOCK_ATTRS'``), collected along its MRO (a subclass adds to its bases' lists)."""
+    return frozenset(n for c in cls.__mro__ for n in vars(c).get(kind, ()))
 
 
 class _LoopType(type):
-    """Records, once a loop is built, the values its stamp attributes had at construction
-    (None, or a -inf/+inf "no stamp yet"): :meth:`Loop.clear_time` puts them back."""
+    """Records, once a loop is built, the values its declared stamp attributes
+    (:attr:`Loop.TIME_ATTRS`) had at construction (None, or a -inf/+inf "no stamp yet"):
+    :meth:`Loop.clear_time` puts them back."""
 
     def __call__(cls, *args: Any, **kwargs: Any) -> Any:
         loop = super().__call__(*args, **kwargs)
+        names = declared(cls, 'TIME_ATTRS')
         loop._stamp_defaults = {k: v for k, v in vars(loop).items()
-                                if is_stamp_attribute(k) and _is_time(v)}
+                                if k in names and _is_time(v)}
         return loop
 
 
@@ -337,18 +325,31 @@ class Loop(metaclass=_LoopType):
     come: each stamp is refused as out of order, the step dt from the previous stamp is
     negative and a watchdog never trips. :meth:`time_jump` makes the loop start a clean
     time line at ``now``: :meth:`clear_time` (every loop gets it from this class) and the
-    loop's own :meth:`on_time_jump`. What :meth:`clear_time` finds, by the naming rule of
-    the loop core (:func:`is_clock_attribute`, :func:`is_stamp_attribute`):
+    loop's own :meth:`on_time_jump`. What :meth:`clear_time` finds, by type or because the
+    loop class declares it (:attr:`CLOCK_ATTRS`, :attr:`TIME_ATTRS`, collected along the
+    MRO; a renamed attribute stays in the list or the time-jump test fails):
 
     - the stamp history (:class:`StampGuard` attributes): cleared, the next stamp of every
       input is accepted;
-    - watchdog timers (:class:`Watchdog` attributes and node-clock attributes
-      ``*_received``, ``started``): an input that had arrived counts as arrived at ``now``;
-    - the previous stamps (``*_stamp``, ``*_since``, ``stamp_*``, ``t_*``): back to their
-      value at construction (None, -inf), so the first step after the jump is a first step;
+    - watchdog timers (:class:`Watchdog` attributes and the node-clock attributes of
+      :attr:`CLOCK_ATTRS`, when an input arrived or the loop started): an input that had
+      arrived counts as arrived at ``now``;
+    - the previous stamps and condition starts of :attr:`TIME_ATTRS`: back to their value
+      at construction (None, -inf), so the first step after the jump is a first step;
     - an input held for its companion (:class:`HoldOne`): dropped, it belongs to the old
       time line.
+
+    A declared attribute is reset only while it holds a time (None or a number, not a
+    bool).
     """
+
+    #: stamps of the loop's time line (the previous input's stamp, from which the next
+    #: step's dt is taken; the start of a condition): a time jump puts them back to their
+    #: value at construction
+    TIME_ATTRS: tuple[str, ...] = ()
+    #: node-clock times (when an input arrived, when the loop started): a time jump sets
+    #: them to the jump's ``now`` where they hold a time
+    CLOCK_ATTRS: tuple[str, ...] = ()
 
     def __init__(self):
         self.refused: Counter = Counter()
@@ -377,6 +378,7 @@ class Loop(metaclass=_LoopType):
         previous stamps and held inputs (see the class docstring). The loop's other state
         (estimates, integrators, setpoints, parameters) is kept."""
         defaults = getattr(self, '_stamp_defaults', {})
+        clocks = declared(type(self), 'CLOCK_ATTRS')
         for name, value in list(vars(self).items()):
             if isinstance(value, StampGuard):
                 value.clear()
@@ -384,7 +386,7 @@ class Loop(metaclass=_LoopType):
                 value.restart(now)
             elif isinstance(value, HoldOne):
                 value.drop()
-            elif is_clock_attribute(name) and value is not None and _is_time(value):
+            elif name in clocks and value is not None and _is_time(value):
                 setattr(self, name, float(now))
             elif name in defaults and _is_time(value):
                 setattr(self, name, defaults[name])

@@ -246,6 +246,10 @@ class DPControlLoop(Loop):
         Queued log lines (level, text).
     """
 
+    #: time-jump resets (:meth:`Loop.clear_time`)
+    TIME_ATTRS = ('state_stamp', 'bias_stamp', 'bias_first_stamp')
+    CLOCK_ATTRS = ('state_received', 'bias_received', 'velocity_received')
+
     def __init__(self, vessel, values: dict):
         super().__init__()
         self.vessel = vessel

@@ -231,6 +231,10 @@ class GuidanceLoop(Loop):
         A steering-law parameter out of its range.
     """
 
+    #: time-jump resets (:meth:`Loop.clear_time`)
+    TIME_ATTRS = ('t_state',)
+    CLOCK_ATTRS = ('state_received',)
+
     def __init__(self, values: dict):
         super().__init__()
         self.values = dict(values)

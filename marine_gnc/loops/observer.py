@@ -324,6 +324,9 @@ class ObserverLoop(Loop):
     inside a tick) are queued; the shell takes them with :meth:`take_log`.
     """
 
+    #: time-jump resets (:meth:`Loop.clear_time`)
+    TIME_ATTRS = ('t_filter', 'last_gnss_stamp')
+
     def __init__(self, estimator: str, vessel, values: dict):
         super().__init__()
         self.config = REGISTRY[estimator]

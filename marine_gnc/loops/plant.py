@@ -273,6 +273,9 @@ class PlantLoop(Loop):
         The parameters (after ``vessel``).
     """
 
+    #: time-jump resets (:meth:`Loop.clear_time`)
+    TIME_ATTRS = ('cmd_stamp',)
+
     #: the watchdog's log line (and WARN message)
     TIMEOUT_TEXT = ''
     craft_mode = False

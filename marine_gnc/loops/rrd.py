@@ -115,6 +115,10 @@ class RRDLoop(Loop):
         A design that cannot be made or is unstable.
     """
 
+    #: time-jump resets (:meth:`Loop.clear_time`)
+    TIME_ATTRS = ('stamp_prev', 'good_since')
+    CLOCK_ATTRS = ('imu_received',)
+
     def __init__(self, ship, values: dict):
         super().__init__()
         self.ship = ship
