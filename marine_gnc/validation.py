@@ -117,3 +117,20 @@ def shaped_array(name: str, value, shape: tuple[int | None, ...]) -> np.ndarray:
     if not np.all(np.isfinite(X)):
         raise ValueError(f'{name} contains NaN or Inf')
     return X
+
+
+def symmetric_part(name: str, X: np.ndarray) -> np.ndarray:
+    """The exactly symmetric part 0.5 (X + X^T) of a matrix symmetric to rounding (1e-10 of
+    its largest entry), else ValueError ``<name> must be symmetric``."""
+    scale = max(np.abs(X).max(), 1e-300)
+    if np.abs(X - X.T).max() > 1e-10 * scale:
+        raise ValueError(f'{name} must be symmetric')
+    return 0.5 * (X + X.T)
+
+
+def positive_semidefinite(name: str, X: np.ndarray) -> np.ndarray:
+    """A symmetric ``X`` unchanged if positive semi-definite (to rounding), else ValueError
+    ``<name> must be positive semi-definite``."""
+    if np.linalg.eigvalsh(X).min() < -1e-12 * max(1.0, np.abs(X).max()):
+        raise ValueError(f'{name} must be positive semi-definite')
+    return X

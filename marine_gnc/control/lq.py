@@ -23,22 +23,8 @@ import numpy as np
 import scipy.integrate
 import scipy.linalg
 
-from marine_gnc.validation import finite_matrix, finite_number
-
-
-def _symmetric(name: str, X: np.ndarray) -> np.ndarray:
-    """Check symmetry to rounding and return the exactly symmetric part."""
-    scale = max(np.abs(X).max(), 1e-300)
-    if np.abs(X - X.T).max() > 1e-10 * scale:
-        raise ValueError(f'{name} must be symmetric')
-    return 0.5 * (X + X.T)
-
-
-def _psd(name: str, X: np.ndarray) -> np.ndarray:
-    """X (symmetric) unchanged if positive semi-definite (to rounding), else ValueError."""
-    if np.linalg.eigvalsh(X).min() < -1e-12 * max(1.0, np.abs(X).max()):
-        raise ValueError(f'{name} must be positive semi-definite')
-    return X
+from marine_gnc.validation import (
+    finite_matrix, finite_number, positive_semidefinite, symmetric_part)
 
 
 def rank(X, tol: float | None = None) -> int:
@@ -102,7 +88,7 @@ def _system(A, B) -> tuple[np.ndarray, np.ndarray]:
 
 def _input_weight(R, m: int) -> np.ndarray:
     """R (m x m), symmetric positive definite."""
-    R = _symmetric('R', finite_matrix('R', R, (m, m)))
+    R = symmetric_part('R', finite_matrix('R', R, (m, m)))
     if np.linalg.eigvalsh(R).min() <= 0:
         raise ValueError('R must be positive definite')
     return R
@@ -111,9 +97,9 @@ def _input_weight(R, m: int) -> np.ndarray:
 def _check_lq(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     A, B = _system(A, B)
     n, m = B.shape
-    Q = _symmetric('Q', finite_matrix('Q', Q, (n, n)))
+    Q = symmetric_part('Q', finite_matrix('Q', Q, (n, n)))
     R = _input_weight(R, m)
-    return A, B, _psd('Q', Q), R
+    return A, B, positive_semidefinite('Q', Q), R
 
 
 def lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -204,7 +190,7 @@ def lqtracker(A, B, C, Q, R, E=None):
     n = A.shape[0]
     C = finite_matrix('C', C, (None, n))
     p = C.shape[0]
-    Q = _symmetric('Q', finite_matrix('Q', Q, (p, p)))
+    Q = symmetric_part('Q', finite_matrix('Q', Q, (p, p)))
     _, P, _ = lqr(A, B, C.T @ Q @ C, R)
     B = finite_matrix('B', B, (n, None))
     R = finite_matrix('R', R)
@@ -535,12 +521,12 @@ def lq_finite_horizon(A, B, C, Q, R, T: float, *, Qf=None, E=None, x_d: Signal |
     n, m = B.shape
     C = finite_matrix('C', C, (None, n))
     p = C.shape[0]
-    Q = _psd('Q', _symmetric('Q', finite_matrix('Q', Q, (p, p))))
+    Q = positive_semidefinite('Q', symmetric_part('Q', finite_matrix('Q', Q, (p, p))))
     R = _input_weight(R, m)
     if Qf is None:
         Qf = np.zeros((p, p))
     else:
-        Qf = _psd('Qf', _symmetric('Qf', finite_matrix('Qf', Qf, (p, p))))
+        Qf = positive_semidefinite('Qf', symmetric_part('Qf', finite_matrix('Qf', Qf, (p, p))))
     t0 = finite_number('t0', t0)
     T = finite_number('T', T)
     if T <= t0:
