@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from marine_gnc.validation import finite_array, finite_scalar
+
 #: WGS-84 semi-major axis (m) and flattening.
 WGS84_A = 6378137.0
 WGS84_F = 1.0 / 298.257223563
@@ -188,7 +190,6 @@ def remove_lever_arm(p_ant_ned, psi: float, antenna) -> np.ndarray:
         p = None
     if p is None or p.shape not in ((2,), (3,)):
         raise ValueError(f'p_ant_ned: expected 2 or 3 numbers, got {p_ant_ned!r}')
-    from marine_gnc.validation import finite_array, finite_scalar
     p = finite_array('p_ant_ned', p, p.shape)[:2]
     psi = finite_scalar('psi_meas', psi)
     c, s = math.cos(psi), math.sin(psi)

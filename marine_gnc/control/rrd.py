@@ -39,7 +39,7 @@ import numpy as np
 from scipy.signal import place_poles
 
 from marine_gnc.allocation.pinv import generalized_inverse
-from marine_gnc.control.lq import lqtracker
+from marine_gnc.control.lq import lqr, lqtracker
 from marine_gnc.kinematics import ssa
 from marine_gnc.params import n_values, ParamSpec, Registry
 from marine_gnc.validation import shaped_array
@@ -571,7 +571,6 @@ def fin_only_design(A, B, b_fin, Q=(10000.0, 1000.0, 10.0, 1.0), R=5.0,
     Q_fin on [p, phi] and R_fin on the fin angle (the rudder columns removed from B, as the
     book says). Returns G1 (2, 5), G2 (2, 4) and the eigenvalues of the combined loop.
     """
-    from marine_gnc.control.lq import lqr
     A, B = _check_model(A, B)
     b_fin = shaped_array('b_fin', b_fin, (5,))
     rud = lq_rrd(A, B[:, :1], Q, R)
