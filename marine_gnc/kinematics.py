@@ -4,7 +4,7 @@ Pure numpy, no ROS. Angles in radians, positions in metres.
 
 Public functions
 ----------------
-ssa, Rz, Rzyx, J_Theta (Tzyx), Smtrx, euler_to_quat, quat_to_euler,
+ssa, Rz, R2, Rzyx, J_Theta (Tzyx), Smtrx, euler_to_quat, quat_to_euler, quat_to_rotation,
 llh_to_ned, ned_to_llh.
 """
 
@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from marine_gnc.validation import finite_array, finite_scalar
 
 #: WGS-84 semi-major axis (m) and flattening.
 WGS84_A = 6378137.0
@@ -50,6 +52,12 @@ def Rz(psi: float) -> np.ndarray:
     """
     c, s = math.cos(psi), math.sin(psi)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def R2(psi: float) -> np.ndarray:
+    """2x2 R(psi) (Fossen (2.66) in the horizontal plane): body (x, y) to NED (N, E), the
+    upper-left block of :func:`Rz` (a C-contiguous copy)."""
+    return Rz(psi)[:2, :2].copy()
 
 
 def Rzyx(phi: float, theta: float, psi: float) -> np.ndarray:
@@ -182,7 +190,6 @@ def remove_lever_arm(p_ant_ned, psi: float, antenna) -> np.ndarray:
         p = None
     if p is None or p.shape not in ((2,), (3,)):
         raise ValueError(f'p_ant_ned: expected 2 or 3 numbers, got {p_ant_ned!r}')
-    from marine_gnc.validation import finite_array, finite_scalar
     p = finite_array('p_ant_ned', p, p.shape)[:2]
     psi = finite_scalar('psi_meas', psi)
     c, s = math.cos(psi), math.sin(psi)
