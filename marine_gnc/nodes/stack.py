@@ -38,6 +38,7 @@ from rclpy.subscription import Subscription
 
 from marine_gnc.bags import zero_cdr_padding
 from marine_gnc.nodes import common as c
+from marine_gnc.nodes.stepping import StepExecutor
 from marine_gnc.params import check_values
 
 #: node name -> (module under marine_gnc.nodes, class): the nodes a stack can run
@@ -129,7 +130,7 @@ def _compatible(pub_qos, sub_qos) -> bool:
                 and pub_qos.durability != DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-class IntraProcess:
+class IntraProcess(StepExecutor):
     """Executor of a stack: hands messages between the stack's own nodes without DDS.
 
     What it saves per message is what a process boundary does not cost but rclpy still
@@ -146,7 +147,9 @@ class IntraProcess:
     arrive through DDS. Timers, services and DDS messages run between the queued deliveries (at
     least one every :attr:`FAIR` of them), so nothing starves.
 
-    The wrapped ``executor`` (the events executor) does everything else.
+    The wrapped ``executor`` (the events executor) does everything else. As a
+    :class:`~marine_gnc.nodes.stepping.StepExecutor` it tells the simulator's stepping loop
+    what is queued (:meth:`pending`) and when nothing can still come (:meth:`settled`).
     """
 
     #: queued deliveries between two chances for the executor's own events
@@ -188,6 +191,10 @@ class IntraProcess:
             return
         self._since = 0
         self.executor.spin_once(timeout_sec=timeout_sec)
+
+    def pending(self) -> bool:
+        """Are deliveries queued (run by :meth:`spin_once` without waiting)?"""
+        return bool(self.queue)
 
     def spin_until_future_complete(self, future, timeout_sec: float | None = None) -> None:
         t_end = None if timeout_sec is None else time.monotonic() + timeout_sec
