@@ -28,7 +28,7 @@ SHELLS = ('simulator', 'kalman_observer', 'passive_observer', 'dp_controller', '
 ALLOWED = ('marine_gnc.loops', 'marine_gnc.nodes.common', 'marine_gnc.frames',
            'marine_gnc.params', 'marine_gnc.config', 'marine_gnc.models.vessel',
            'marine_gnc.models.craft', 'marine_gnc.kinematics', 'marine_gnc.nodes.kalman_observer',
-           'marine_gnc.viz')
+           'marine_gnc.viz', 'marine_gnc.names')
 #: method calls that are algorithm steps (the loop makes them)
 STEPS = ('predict', 'update_position', 'update_heading', 'allocate', 'pinv', 'set_setpoint',
          'set_integral_tau', 'offer', 'release', 'feed', 'stale', 'check_stamp')

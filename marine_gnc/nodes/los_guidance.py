@@ -76,11 +76,9 @@ from marine_gnc.config import ConfigError
 from marine_gnc.loops.base import Refused
 from marine_gnc.loops.guidance import (VESSEL, GuidanceLoop, GuidanceOutput, flat_route,
                                        guidance_specs, waypoints_param)
+from marine_gnc.names import ACTIVE_LEG, ALONG_TRACK_ERROR
 from marine_gnc.nodes import common as c
 from marine_gnc.params import ParamSpec
-
-ALONG_TRACK_ERROR = 'guidance/along_track_error'
-ACTIVE_LEG = 'guidance/active_leg'
 
 
 def path_to_waypoints(msg: Path) -> np.ndarray:

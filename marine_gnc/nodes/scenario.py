@@ -62,6 +62,7 @@ from marine_gnc.config import ConfigError
 from marine_gnc.loops.plant import datum_radians, is_craft_vessel
 from marine_gnc.models.craft import load_craft
 from marine_gnc.models.vessel import load_vessel
+from marine_gnc.names import ACTIVE_LEG
 from marine_gnc.nodes import cli, common as c
 from marine_gnc.nodes.stack import check_parameters, IntraProcess, NODES
 from marine_gnc.runs import use_cases
@@ -79,8 +80,6 @@ RECORDED = {
     c.STATE_BIAS: WrenchStamped, c.STATE_WAVE: PoseStamped, c.GT_WAVE: PoseStamped,
     c.ACHIEVED_TAU: WrenchStamped,
 }
-#: guidance/active_leg (the los_guidance node's name for it)
-ACTIVE_LEG = 'guidance/active_leg'
 #: Topics recorded besides, when the scenario runs a rudder craft's nodes; headerless ones
 #: are stamped with the simulated time of the latest ground truth.
 CRAFT_RECORDED = {

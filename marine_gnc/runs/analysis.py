@@ -28,19 +28,12 @@ from marine_gnc.metrics import dp as metrics
 from marine_gnc.bags import BagReader
 from marine_gnc.frames import navsat_to_ned, odom_eta, stamp_to_sec
 from marine_gnc.kinematics import Rz, quat_to_euler, ssa
+from marine_gnc.names import (  # noqa: F401 - analysis.GNSS, ... for its users
+    ACTUATOR_COMMAND, AUTOPILOT_HEADING, CROSS_TRACK_ERROR, DP_SETPOINT, GNSS, GT_ODOM, IMU,
+    STATE_ODOM, WAYPOINTS)
 from marine_gnc.runs.scenario import Record, evaluate, plot
 
 RUN_INFO_KEY = 'marine_gnc.run_info'
-
-GNSS = 'gnss/fix'
-IMU = 'imu/data'
-STATE_ODOM = 'state/odom'
-GT_ODOM = 'ground_truth/odom'
-DP_SETPOINT = 'dp/setpoint'
-ACTUATOR_COMMAND = 'actuators/command'
-CROSS_TRACK_ERROR = 'guidance/cross_track_error'
-WAYPOINTS = 'guidance/waypoints'
-AUTOPILOT_HEADING = 'autopilot/heading'
 
 #: Default local datum (Trondheimsfjorden, radians), as marine_gnc.nodes.common.
 DEFAULT_DATUM = (math.radians(63.4400), math.radians(10.4000))

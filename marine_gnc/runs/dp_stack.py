@@ -35,10 +35,9 @@ from marine_gnc.loops.dp import DPControlLoop
 from marine_gnc.loops.observer import ObserverLoop
 from marine_gnc.loops.plant import make_plant_loop, PeriodOutput
 from marine_gnc.models.vessel import load_vessel
+from marine_gnc.names import (ACHIEVED_TAU, ACTUATOR_COMMAND, CONTROL_TAU, GNSS, GT_ODOM, IMU,
+                              STATE_ODOM)
 from marine_gnc.params import defaults
-
-CONTROL_TAU = 'control/tau'
-ACHIEVED_TAU = 'allocation/achieved_tau'
 
 #: observer node -> estimator of the observer registry
 OBSERVERS = {'kalman_observer': 'kalman', 'passive_observer': 'passive'}
@@ -75,20 +74,20 @@ class Trace:
         ROS messages the nodes would have published (``names``: the actuators)."""
         out = []
         for row in self.ground_truth:
-            out.append((_ns(row[0]), 0, 'ground_truth/odom', _odom_view(row)))
+            out.append((_ns(row[0]), 0, GT_ODOM, _odom_view(row)))
         for row in self.state:
-            out.append((_ns(row[0]), 1, 'state/odom', _odom_view(row)))
+            out.append((_ns(row[0]), 1, STATE_ODOM, _odom_view(row)))
         for row in self.gnss:
-            out.append((_ns(row[0]), 2, 'gnss/fix', _ns_view(
+            out.append((_ns(row[0]), 2, GNSS, _ns_view(
                 header=_header(row[0], frames.GNSS_LINK), status=_ns_view(status=2),
                 latitude=row[1], longitude=row[2], altitude=row[3])))
         for row in self.imu:
-            out.append((_ns(row[0]), 3, 'imu/data', _ns_view(
+            out.append((_ns(row[0]), 3, IMU, _ns_view(
                 header=_header(row[0], frames.IMU_FRD), orientation=_xyzw(*row[1:5]),
                 angular_velocity=_xyz(*row[5:8]), linear_acceleration=_xyz(*row[8:11]))))
         n = len(names)
         for row in self.command:
-            out.append((_ns(row[0]), 4, 'actuators/command', _ns_view(
+            out.append((_ns(row[0]), 4, ACTUATOR_COMMAND, _ns_view(
                 header=_header(row[0], ''), name=list(names), position=list(row[1:1 + n]),
                 velocity=list(row[1 + n:1 + 2 * n]), effort=list(row[1 + 2 * n:1 + 3 * n]))))
         out.sort(key=lambda m: (m[0], m[1]))

@@ -28,12 +28,14 @@ import numpy as np
 from marine_gnc.metrics import dp as metrics
 from marine_gnc.config import Section, load_yaml, resolve
 from marine_gnc.kinematics import ssa
+from marine_gnc.names import (ACTIVE_LEG, AUTOPILOT_DEPTH, AUTOPILOT_HEADING, AUTOPILOT_SPEED,
+                              GT_ODOM, WAYPOINTS)
 
 KNOWN_NODES = ('simulator', 'kalman_observer', 'passive_observer', 'dp_controller', 'allocation',
                'autopilot', 'los_guidance', 'rrd_controller')
 #: timeline values published to the autopilot (std_msgs/Float64): key -> topic
-AUTOPILOT_SETPOINTS = {'heading': 'autopilot/heading', 'speed': 'autopilot/speed',
-                       'depth': 'autopilot/depth'}
+AUTOPILOT_SETPOINTS = {'heading': AUTOPILOT_HEADING, 'speed': AUTOPILOT_SPEED,
+                       'depth': AUTOPILOT_DEPTH}
 
 
 @dataclass
@@ -234,15 +236,14 @@ def craft_figures(bag_path: Path | str, sc: Scenario) -> dict:
     from marine_gnc.guidance.los import track_errors
     gt, legs, depth_sp, routes = [], [], [], []
     with BagReader(bag_path) as reader:
-        for topic, t_ns, m in reader.messages(['ground_truth/odom', 'guidance/active_leg',
-                                               'autopilot/depth', 'guidance/waypoints']):
+        for topic, t_ns, m in reader.messages([GT_ODOM, ACTIVE_LEG, AUTOPILOT_DEPTH, WAYPOINTS]):
             topic = reader.relative(topic)
-            if topic == 'ground_truth/odom':
+            if topic == GT_ODOM:
                 p = m.pose.pose.position
                 gt.append((t_ns * 1e-9, p.x, p.y, p.z))
-            elif topic == 'guidance/active_leg':
+            elif topic == ACTIVE_LEG:
                 legs.append((t_ns * 1e-9, int(m.data)))
-            elif topic == 'autopilot/depth':
+            elif topic == AUTOPILOT_DEPTH:
                 depth_sp.append((t_ns * 1e-9, float(m.data)))
             else:
                 routes.append([[q.pose.position.x, q.pose.position.y] for q in m.poses])

@@ -30,12 +30,13 @@ from pathlib import Path
 from typing import Any
 
 from marine_gnc.config import ConfigError, config_dir, load_yaml
+from marine_gnc.names import CLOCK, GT_ODOM, STATE_ODOM
 
 #: section keys of a parameter file: every node, and one node in any namespace
 ALL_NODES = '/**'
 NODE_PREFIX = '/**/'
 #: the no-observer remap of the rudder-craft nodes (the README's commands)
-GROUND_TRUTH = {'state/odom': 'ground_truth/odom'}
+GROUND_TRUTH = {STATE_ODOM: GT_ODOM}
 
 
 @dataclass(frozen=True)
@@ -243,7 +244,7 @@ def namespace_prefix(namespace: str) -> str:
 
 def clock_topic(namespace: str) -> str:
     """The clock topic of a vessel in ``namespace`` (``/clock`` in the root namespace)."""
-    return namespace_prefix(namespace) + '/clock'
+    return namespace_prefix(namespace) + CLOCK
 
 
 def ros_arguments(namespace: str, remap: dict | None = None,
@@ -254,7 +255,7 @@ def ros_arguments(namespace: str, remap: dict | None = None,
     out = []
     ns = namespace_prefix(namespace)
     if ns:
-        out += ['-r', f'__ns:={ns}', '-r', f'/clock:={clock_topic(ns)}']
+        out += ['-r', f'__ns:={ns}', '-r', f'{CLOCK}:={clock_topic(ns)}']
     for src, dst in (remap or {}).items():
         out += ['-r', f'{node}:{src}:={dst}' if node else f'{src}:={dst}']
     return out
@@ -413,7 +414,7 @@ def generate_launch_description(name: str):
         ns = namespace_prefix(values['namespace'])
         actions = []
         for node_name in uc.nodes:
-            remaps = [('/clock', clock_topic(ns))] if ns else []
+            remaps = [(CLOCK, clock_topic(ns))] if ns else []
             remaps += list(uc.remap.get(node_name, {}).items())
             node = Node(package='marine_gnc', executable=node_name, name=node_name,
                         namespace=ns or '/', output='screen', remappings=remaps,
