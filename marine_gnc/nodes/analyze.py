@@ -32,7 +32,7 @@ from marine_gnc import jsonout
 from marine_gnc.runs import analysis
 from marine_gnc.bags import BagError
 from marine_gnc.config import ConfigError
-from marine_gnc.nodes import cli
+from marine_gnc.runs import cli
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,7 +24,7 @@ import argparse
 import sys
 
 from marine_gnc.bags import BagError, recover_bag
-from marine_gnc.nodes import cli
+from marine_gnc.runs import cli
 
 
 def main(argv: list[str] | None = None) -> int:

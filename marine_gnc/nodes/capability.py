@@ -33,7 +33,7 @@ from marine_gnc import capability as cap, jsonout
 from marine_gnc import capability_report as rep
 from marine_gnc import dnv_st_0111 as dnv
 from marine_gnc.capability_dnv import DNVCapability, model_for_level2
-from marine_gnc.nodes import cli
+from marine_gnc.runs import cli
 
 PROG = 'capability'
 DEFAULT_VESSEL = 'psv_mmc887'

@@ -28,7 +28,7 @@ from pathlib import Path
 import sys
 
 from marine_gnc import capability_l3 as l3, jsonout
-from marine_gnc.nodes import cli
+from marine_gnc.runs import cli
 
 PROG = 'capability_l3'
 

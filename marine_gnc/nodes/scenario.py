@@ -63,9 +63,9 @@ from marine_gnc.loops.plant import datum_radians, is_craft_vessel
 from marine_gnc.models.craft import load_craft
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.names import ACTIVE_LEG
-from marine_gnc.nodes import cli, common as c
+from marine_gnc.nodes import common as c
 from marine_gnc.nodes.stack import check_parameters, IntraProcess, NODES
-from marine_gnc.runs import use_cases
+from marine_gnc.runs import cli, use_cases
 from marine_gnc.runs.batch import add_run_arguments, prepare, report, run_in_process
 from marine_gnc.runs.scenario import (AUTOPILOT_SETPOINTS, craft_figures, judge_figures,
                                       Scenario, plot)

@@ -36,7 +36,7 @@ from std_msgs.msg import Float64
 
 from marine_gnc.kinematics import ssa
 from marine_gnc.nodes import common as c
-from marine_gnc.nodes import cli
+from marine_gnc.runs import cli
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -26,7 +26,7 @@ from marine_gnc import jsonout
 from marine_gnc.config import ConfigError
 from marine_gnc.runs import analysis
 from marine_gnc.loops.datum import datum_radians
-from marine_gnc.nodes import cli
+from marine_gnc.runs import cli
 from marine_gnc.runs.dp_stack import scenario_stack
 from marine_gnc.runs.scenario import load_scenario, plot, Scenario
 

@@ -53,7 +53,7 @@ import numpy as np
 
 from marine_gnc import jsonout
 from marine_gnc.config import ConfigError, load_yaml, resolve, Section
-from marine_gnc.nodes import cli
+from marine_gnc.runs import cli
 from marine_gnc.runs.dp_stack import OBSERVERS
 from marine_gnc.runs.scenario import load_scenario
 

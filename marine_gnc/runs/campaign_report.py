@@ -27,7 +27,7 @@ from pathlib import Path
 import sys
 from typing import Any, Iterable
 
-from marine_gnc.nodes import cli
+from marine_gnc.runs import cli
 
 #: the figures plotted and summarised: (column, label)
 MAIN_FIGURES = (
