@@ -9,6 +9,9 @@ a loop core that runs without ROS.
    checks) a decision would need.
 3. No shell calls an algorithm step itself (filter predict/update, law or reference update,
    allocation, plant step, watchdog or pairing objects): it calls its loop.
+4. Issue 28, the layer rule (:data:`LAYERS`), from the parsed imports of every module: no
+   import of a higher layer, no import cycle, no private name imported from another
+   package; each shown to fail on a planted example.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ STEPS = ('predict', 'update_position', 'update_heading', 'allocate', 'pinv', 'se
          'set_integral_tau', 'offer', 'release', 'feed', 'stale', 'check_stamp')
 CORE = sorted(str(p.relative_to(REPO)) for p in
               list((PKG / 'loops').glob('*.py')) + list((PKG / 'runs').glob('*.py'))
-              + [PKG / 'frames.py', PKG / 'params.py'])
+              + [PKG / 'frames.py', PKG / 'params.py', PKG / 'names.py'])
 
 
 def _imports(tree) -> list[str]:
@@ -90,3 +93,158 @@ def test_shell_makes_no_algorithm_step(name):
                     if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)
                     and n.func.attr in STEPS})
     assert calls == [], f'{name} calls {calls} itself'
+
+
+# --------------------------------------------------------------------------- layer rule
+#: Issue 28: the layers, lowest first; a module may import its own layer and those below.
+#: A package (or top-level module) of marine_gnc missing here fails the test: a new one is
+#: placed on purpose.
+LAYERS = (
+    ('core', {'params', 'config', 'validation', 'frames', 'kinematics', 'jsonout', 'bags',
+              'dnv_st_0111', 'names', 'core'}),
+    ('models', {'models', 'environment'}),
+    ('laws', {'control', 'estimation', 'allocation', 'guidance', 'sim', 'metrics'}),
+    ('loops', {'loops', 'viz'}),
+    ('runs', {'runs', 'capability', 'capability_dnv', 'capability_l3', 'capability_report',
+              'cli'}),
+    ('nodes', {'nodes'}),
+)
+
+
+def _module_name(pkg: Path, path: Path) -> str:
+    parts = list(path.relative_to(pkg.parent).with_suffix('').parts)
+    return '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
+
+
+def package_imports(pkg: Path) -> dict[str, list[tuple[str, str, int]]]:
+    """{module: [(imported module, imported name or '', line)]} of every import of a
+    ``pkg`` module (module level and inside functions, parsed, not run) that names a module
+    of ``pkg`` (a ``from m import name`` of a submodule counts as that submodule)."""
+    root = pkg.name
+    paths = {_module_name(pkg, p): p for p in pkg.rglob('*.py')}
+
+    def resolve(name: str) -> str | None:
+        while name and name not in paths:
+            name = name.rpartition('.')[0]
+        return name or None
+    out: dict[str, list] = {}
+    for mod, path in paths.items():
+        found = out.setdefault(mod, [])
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                pairs = [(resolve(f'{node.module}.{a.name}'), a.name) for a in node.names]
+            elif isinstance(node, ast.Import):
+                pairs = [(resolve(a.name), '') for a in node.names]
+            else:
+                continue
+            for target, name in pairs:
+                if target and target.split('.')[0] == root and target != mod and \
+                        not mod.startswith(target + '.'):      # a package's own __init__
+                    found.append((target, '' if target.endswith('.' + name) else name,
+                                  node.lineno))
+    return out
+
+
+def layer_of(module: str) -> int:
+    """Index in :data:`LAYERS` of ``marine_gnc.<part>...``."""
+    part = module.split('.')[1]
+    for k, (_, parts) in enumerate(LAYERS):
+        if part in parts:
+            return k
+    raise LookupError(f'{module}: no layer (add {part!r} to LAYERS)')
+
+
+def upward_imports(imports: dict) -> list[str]:
+    """'importer -> imported (line)' for every import of a higher layer."""
+    return [f'{m} -> {t} (line {n})' for m, found in sorted(imports.items())
+            for t, _, n in found if layer_of(t) > layer_of(m)]
+
+
+def private_imports(imports: dict) -> list[str]:
+    """Private names (``_x``) imported from another package of marine_gnc."""
+    return [f'{m} imports {t}.{name} (line {n})' for m, found in sorted(imports.items())
+            for t, name, n in found if name.startswith('_') and not name.startswith('__')
+            and m.split('.')[:2] != t.split('.')[:2]]
+
+
+def import_cycles(imports: dict) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    graph = {m: {t for t, _, _ in found} for m, found in imports.items()}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    out = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_layer_rule_holds_for_marine_gnc():
+    """core < models, environment < control, estimation, allocation, guidance, sim, metrics
+    < loops < runs, capability < nodes: no upward import, no cycle, no private name imported
+    from another package (issue 28)."""
+    imports = package_imports(PKG)
+    for m in imports:
+        if m != 'marine_gnc':
+            layer_of(m)     # every module has a layer
+    assert upward_imports(imports) == []
+    assert import_cycles(imports) == []
+    assert private_imports(imports) == []
+
+
+def _plant(tmp_path: Path, files: dict[str, str]) -> dict:
+    pkg = tmp_path / 'marine_gnc'
+    for rel, text in files.items():
+        p = pkg / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        for d in [p.parent] + list(p.parent.parents):
+            if d == pkg.parent:
+                break
+            (d / '__init__.py').touch()
+        p.write_text(text)
+    return package_imports(pkg)
+
+
+def test_the_layer_rule_catches_a_planted_cycle(tmp_path):
+    imports = _plant(tmp_path, {
+        'control/a.py': 'from marine_gnc.control.b import f\n',
+        'control/b.py': 'def f():\n    from marine_gnc.control import a  # in a function\n'})
+    assert import_cycles(imports) == [['marine_gnc.control.a', 'marine_gnc.control.b']]
+    assert upward_imports(imports) == [] and private_imports(imports) == []
+
+
+def test_the_layer_rule_catches_a_planted_upward_import(tmp_path):
+    imports = _plant(tmp_path, {'models/m.py': 'from marine_gnc.nodes.common import X\n',
+                                'nodes/common.py': 'X = 1\n'})
+    assert upward_imports(imports) == ['marine_gnc.models.m -> marine_gnc.nodes.common '
+                                       '(line 1)']
+    assert import_cycles(imports) == []
+
+
+def test_the_layer_rule_catches_a_planted_private_import(tmp_path):
+    imports = _plant(tmp_path, {'sim/s.py': 'from marine_gnc.control.rrd import _mat\n',
+                                'control/rrd.py': 'def _mat():\n    pass\n',
+                                'control/ok.py': 'from marine_gnc.control.rrd import _mat\n'})
+    assert private_imports(imports) == ['marine_gnc.sim.s imports marine_gnc.control.rrd._mat '
+                                        '(line 1)']
+    assert upward_imports(imports) == []    # sim and control share a layer
