@@ -159,6 +159,16 @@ def hm_msi(a_z, omega_e, g: float = G) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- plots
+def _save(fig, plt, path: str | Path) -> Path:
+    """Lay out ``fig``, write it as a PNG at ``path`` (folders made) and close it."""
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def plot_roll_damping(path: str | Path, t, runs: dict, title: str = 'Rudder-roll damping'
                       ) -> Path:
     """Plot roll angle, roll rate, heading error and rudder of runs (RRD off/on, fins, ...).
@@ -183,12 +193,7 @@ def plot_roll_damping(path: str | Path, t, runs: dict, title: str = 'Rudder-roll
     axes[0].legend(loc='upper right')
     axes[0].set_title(title)
     axes[-1].set_xlabel('time (s)')
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, plt, path)
 
 
 def plot_msi(path: str | Path, exposure_hours=(0.5, 1.0, 2.0, 4.0, 8.0)) -> Path:
@@ -212,9 +217,4 @@ def plot_msi(path: str | Path, exposure_hours=(0.5, 1.0, 2.0, 4.0, 8.0)) -> Path
     a2.set_ylabel('MSI (%), 2 h')
     a2.legend()
     a2.grid(True, alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, plt, path)
