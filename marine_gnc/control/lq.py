@@ -35,15 +35,21 @@ def rank(X, tol: float | None = None) -> int:
     return int(np.linalg.matrix_rank(X, tol=tol))
 
 
+def _powers(X0: np.ndarray, n: int, step) -> list[np.ndarray]:
+    """[X0, step(X0), step(step(X0)), ...], n blocks: the Krylov blocks of :func:`ctrb` and
+    :func:`obsv`."""
+    blocks = [X0]
+    for _ in range(n - 1):
+        blocks.append(step(blocks[-1]))
+    return blocks
+
+
 def ctrb(A, B) -> np.ndarray:
     """Controllability matrix [B, AB, ..., A^(n-1) B] (Definition 13.1)."""
     A = finite_matrix('A', A)
     n = A.shape[0]
     B = finite_matrix('B', B, (n, None))
-    blocks = [B]
-    for _ in range(n - 1):
-        blocks.append(A @ blocks[-1])
-    return np.hstack(blocks)
+    return np.hstack(_powers(B, n, lambda X: A @ X))
 
 
 def obsv(A, C) -> np.ndarray:
@@ -51,10 +57,7 @@ def obsv(A, C) -> np.ndarray:
     A = finite_matrix('A', A)
     n = A.shape[0]
     C = finite_matrix('C', C, (None, n))
-    blocks = [C]
-    for _ in range(n - 1):
-        blocks.append(blocks[-1] @ A)
-    return np.vstack(blocks)
+    return np.vstack(_powers(C, n, lambda X: X @ A))
 
 
 def is_stabilizable(A, B) -> tuple[bool, list[complex]]:
