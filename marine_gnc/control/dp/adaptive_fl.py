@@ -53,7 +53,7 @@ import math
 import numpy as np
 
 from marine_gnc.control.dp.base import DPLaw, _positive, _S, _vec3
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.kinematics import Rz
 from marine_gnc.params import ParamSpec, n_values
 
 #: the model parameters theta of (13.215), in the order of :func:`regressor`
@@ -345,11 +345,7 @@ class AdaptiveFLLaw(DPLaw):
         return None if self.damping is None else self.damping(nu) - self.D @ nu
 
     def _law(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff):
-        R = Rz(eta[2])
-        e = eta - eta_d
-        e[2] = ssa(e[2])
-        e_dot = R @ nu - eta_d_dot
-        acc = eta_d_ddot if self.feedforward else np.zeros(3)
+        R, e, e_dot, acc = self._ned_tracking(eta, nu, eta_d, eta_d_dot, eta_d_ddot)
         a_n = acc - self.Kd @ e_dot - self.Kp @ e                        # (13.218)
         a_b = R.T @ a_n - _S(nu[2]) @ nu                                 # (13.193)
         Phi = regressor(a_b, nu, self._d_nl(nu))

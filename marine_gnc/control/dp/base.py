@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.params import ParamSpec
 
 
@@ -191,6 +192,18 @@ class DPLaw:
         The integral action keeps its force: ``set_integral_tau(psi, old.integral_tau(psi))``.
         """
         self.set_integral_tau(psi, old.integral_tau(psi))
+
+    def _ned_tracking(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """R(psi), the NED error e = eta - eta_d (heading through ssa), its rate
+        e_dot = R nu - eta_d_dot and the acceleration feedforward (eta_d_ddot, or zeros
+        without ``feedforward``): the error terms of (13.194) and (13.218)."""
+        R = Rz(eta[2])
+        e = eta - eta_d
+        e[2] = ssa(e[2])
+        e_dot = R @ nu - eta_d_dot
+        acc = eta_d_ddot if self.feedforward else np.zeros(3)
+        return R, e, e_dot, acc
 
     def set_tau_max(self, tau_max) -> None:
         """Per-DOF output limit (3 positive values), or None for no saturation."""

@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from marine_gnc.control.dp.base import DPLaw, _S, _vec3
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.kinematics import Rz
 from marine_gnc.params import ParamSpec, n_values
 
 #: ``fl_ned.*``
@@ -163,11 +163,7 @@ class FLNedLaw(ModelFeedbackLaw):
         return -self.M @ Rz(psi).T @ self.Ki
 
     def _law(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff):
-        R = Rz(eta[2])
-        e = eta - eta_d
-        e[2] = ssa(e[2])
-        e_dot = R @ nu - eta_d_dot
-        acc = eta_d_ddot if self.feedforward else np.zeros(3)
+        R, e, e_dot, acc = self._ned_tracking(eta, nu, eta_d, eta_d_dot, eta_d_ddot)
         a_n = acc - self.Kd @ e_dot - self.Kp @ e - self.Ki @ self.z      # (13.194)
         a_b = R.T @ a_n - _S(nu[2]) @ nu                                  # (13.193)
         tau = self.M @ a_b + self._n(nu)                                  # (13.189)
