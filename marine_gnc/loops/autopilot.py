@@ -441,11 +441,7 @@ class AutopilotLoop(Loop):
         """Surge speed setpoint (m/s) in [0, ``max_speed``]; else refused (counted).
         ``now``, ``wall``: as :meth:`on_heading`."""
         v = u_d
-        vmax = float(self.values['max_speed'])
-        if not math.isfinite(v) or v < 0.0 or v > vmax:
-            raise self.refuse(AUTOPILOT_SPEED, f'speed {v} outside [0, {vmax:.2f}] m/s; '
-                              'previous setpoint kept')
-        self.speed_sp = float(v)
+        self.speed_sp = self._in_range(AUTOPILOT_SPEED, v, 'max_speed', 'speed', '.2f', 'm/s')
         self._note(AUTOPILOT_SPEED, self.speed_sp, now, wall, f'speed setpoint {v:.2f} m/s')
 
     def on_depth(self, z_d: float, now: float | None = None,
@@ -456,12 +452,18 @@ class AutopilotLoop(Loop):
             raise self.refuse(AUTOPILOT_DEPTH, f'no depth mode for {self.vessel_name} '
                               '(no stern planes)')
         v = z_d
-        vmax = float(self.values['max_depth'])
-        if not math.isfinite(v) or v < 0.0 or v > vmax:
-            raise self.refuse(AUTOPILOT_DEPTH, f'depth {v} outside [0, {vmax:.1f}] m; '
-                              'previous setpoint kept')
-        self.depth_sp = float(v)
+        self.depth_sp = self._in_range(AUTOPILOT_DEPTH, v, 'max_depth', 'depth', '.1f', 'm')
         self._note(AUTOPILOT_DEPTH, self.depth_sp, now, wall, f'depth setpoint {v:.2f} m')
+
+    def _in_range(self, topic: str, v: float, limit: str, what: str, fmt: str,
+                  unit: str) -> float:
+        """``float(v)`` for a finite v in [0, values[limit]]; else refused on ``topic`` (the
+        bound printed with ``fmt``), the previous setpoint kept."""
+        vmax = float(self.values[limit])
+        if not math.isfinite(v) or v < 0.0 or v > vmax:
+            raise self.refuse(topic, f'{what} {v} outside [0, {vmax:{fmt}}] {unit}; '
+                              'previous setpoint kept')
+        return float(v)
 
     def _note(self, topic: str, value: float, now: float | None, wall: float | None,
               text: str) -> None:
