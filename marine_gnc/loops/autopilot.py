@@ -27,7 +27,8 @@ from marine_gnc.control.heading import HEADING_LAWS, AutopilotDesign, SpeedPI
 from marine_gnc.control.depth import DEPTH_LAW, DEPTH_LAWS
 from marine_gnc.control.reference import AutopilotReference
 from marine_gnc.kinematics import ssa
-from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Status
+from marine_gnc.loops.base import (OK, WARN, input_status, Loop, refused, Status,
+                                   try_designs)
 from marine_gnc.params import ParamSpec, check_values, defaults
 
 #: input topics (the names the refusal counters use)
@@ -380,24 +381,19 @@ class AutopilotLoop(Loop):
         """Reason to refuse the parameters being set ``values`` (merged with the current
         ones), or None. The selected law is built and kept for :meth:`apply`; another law
         whose gains change is built too, so that a later switch to it cannot fail."""
+        reason = None
         if any(k in values for k in LAW_KEYS):
             v = self._merged(LAW_KEYS, values)
             others = [n for n, cls in HEADING_LAWS.items()
                       if n != v['law'] and any(s.name in values for s in cls.GAINS)]
-            for name in [v['law']] + others:
-                try:
-                    law = self._build(v, name)
-                except ValueError as exc:
-                    return (f'{name} design refused: {exc}; running law "{self.law.name}" '
-                            'kept')
-                if name == v['law']:
-                    self._candidate = law
-        if any(k in values for k in REF_KEYS):
-            try:
-                AutopilotReference.from_params(self._merged(REF_KEYS, values))
-            except ValueError as exc:
-                return f'reference model refused: {exc}'
-        return None
+            law, reason = try_designs([v['law']] + others, lambda name: self._build(v, name),
+                                      self.law.name)
+            if law is not None:
+                self._candidate = law
+        if reason is None and any(k in values for k in REF_KEYS):
+            reason = refused('reference model', lambda: AutopilotReference.from_params(
+                self._merged(REF_KEYS, values)))
+        return reason
 
     def apply(self, values: dict) -> None:
         """Take accepted parameters: a law change swaps in the validated law (bumpless from
@@ -667,14 +663,11 @@ class AutopilotLoop(Loop):
                 values['depth'] = f'{self.z:.2f}'
         if self.last_error:
             values['last_error'] = self.last_error
-        if self.imu_received is None:
-            return Status(WARN, 'waiting for imu/data', values)
-        age = now - self.imu_received
-        values['imu_age'] = f'{age:.2f}'
-        if not self.enabled:
-            return Status(OK, 'disabled', values)
-        if self.stale or age > float(self.values['state_timeout']):
-            return Status(ERROR, f'imu/data stale ({age:.1f} s): rudder amidships', values)
+        status = input_status(values, 'imu/data', self.imu_received, now, self.enabled,
+                              self.stale, float(self.values['state_timeout']), 'imu_age',
+                              'rudder amidships')
+        if status is not None:
+            return status
         if self.psi_d is not None:
             values['heading_error_deg'] = f'{math.degrees(ssa(self.psi - self.psi_d)):.2f}'
         if self.speed is not None and not self._speed_fresh(now):

@@ -88,6 +88,58 @@ def future_reason(t: float, now: float | None, tolerance: float) -> str | None:
             f'(future_stamp_tolerance {tolerance:g} s)')
 
 
+def input_status(values: dict, topic: str, received: float | None, now: float,
+                 enabled: bool, stale: bool, timeout: float, age_key: str,
+                 action: str) -> Status | None:
+    """The status a control loop's feedback input decides, or None (fresh and enabled).
+
+    WARN ``waiting for <topic>`` before the first message; else ``values[age_key]`` is set
+    to its age and the status is OK ``disabled``, or ERROR ``<topic> stale (<age> s):
+    <action>`` when ``stale`` or the age exceeds ``timeout`` (s).
+    """
+    if received is None:
+        return Status(WARN, f'waiting for {topic}', values)
+    age = now - received
+    values[age_key] = f'{age:.2f}'
+    if not enabled:
+        return Status(OK, 'disabled', values)
+    if stale or age > timeout:
+        return Status(ERROR, f'{topic} stale ({age:.1f} s): {action}', values)
+    return None
+
+
+def try_designs(names: list[str], build: Callable[[str], Any], running: str
+                ) -> tuple[Any, str | None]:
+    """Build the law of each name in turn (the first is the selected one), so that a later
+    switch to any of them cannot fail.
+
+    Returns
+    -------
+    (law, reason)
+        The selected law (None if its design failed) and, at the first ValueError, the
+        reason to refuse (``'<name> design refused: ...; running law "<running>" kept'``),
+        else None. Laws after the failing one are not built.
+    """
+    chosen = None
+    for name in names:
+        try:
+            law = build(name)
+        except ValueError as exc:
+            return chosen, f'{name} design refused: {exc}; running law "{running}" kept'
+        if name == names[0]:
+            chosen = law
+    return chosen, None
+
+
+def refused(what: str, build: Callable[[], Any]) -> str | None:
+    """``'<what> refused: <reason>'`` when ``build()`` raises ValueError, else None."""
+    try:
+        build()
+    except ValueError as exc:
+        return f'{what} refused: {exc}'
+    return None
+
+
 class StampGuard:
     """Out-of-order stamp checks per input: zero stamps and stamps not newer than the last
     accepted one are refused (``allow_equal``: equal ones pass, e.g. commands).

@@ -43,7 +43,8 @@ from marine_gnc.control.dp.base import DPLaw
 from marine_gnc.control.dp.registry import REGISTRY
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.kinematics import ssa
-from marine_gnc.loops.base import ERROR, OK, WARN, HoldOne, Loop, Status
+from marine_gnc.loops.base import (ERROR, OK, WARN, HoldOne, input_status, Loop, refused,
+                                   Status, try_designs)
 from marine_gnc.params import ParamSpec, n_values
 
 #: step assumed for the first state message (no previous stamp), s
@@ -316,29 +317,23 @@ class DPControlLoop(Loop):
         """
         if changed is None:
             changed = self.changed_keys(values)
+        reason = None
         if any(k in changed for k in self.law_keys):
             v = {k: values[k] for k in self.law_keys}
             others = [n for n in REGISTRY.names()
                       if n != v['law'] and any(k in changed for k in REGISTRY.keys_of(n))]
-            for name in [v['law']] + others:
-                try:
-                    law = self._build_law(dict(v, law=name))
-                except ValueError as exc:
-                    return (f'{name} design refused: {exc}; running law "{self.law.name}" '
-                            'kept')
-                if name == v['law']:
-                    self._candidate = law
-        if any(k in changed for k in REF_KEYS):
-            try:
-                ReferenceModel3(**ref_kwargs({k: values[k] for k in REF_KEYS}))
-            except ValueError as exc:
-                return f'reference model refused: {exc}'
-        if any(k in changed for k in VREF_KEYS):
-            try:
-                ReferenceModel3(**vref_kwargs({k: values[k] for k in VREF_KEYS}))
-            except ValueError as exc:
-                return f'velocity reference model refused: {exc}'
-        return None
+            law, reason = try_designs([v['law']] + others,
+                                      lambda name: self._build_law(dict(v, law=name)),
+                                      self.law.name)
+            if law is not None:
+                self._candidate = law
+        if reason is None and any(k in changed for k in REF_KEYS):
+            reason = refused('reference model', lambda: ReferenceModel3(
+                **ref_kwargs({k: values[k] for k in REF_KEYS})))
+        if reason is None and any(k in changed for k in VREF_KEYS):
+            reason = refused('velocity reference model', lambda: ReferenceModel3(
+                **vref_kwargs({k: values[k] for k in VREF_KEYS})))
+        return reason
 
     def apply(self, values: dict, changed: set) -> None:
         """Run with accepted values: swap in the new law (bumpless) and re-configure the
@@ -736,14 +731,10 @@ class DPControlLoop(Loop):
         diagnostics = getattr(self.law, 'diagnostics', None)
         if diagnostics is not None:
             values.update(diagnostics())
-        if self.state_received is None:
-            return Status(WARN, 'waiting for state/odom', values)
-        age = now - self.state_received
-        values['state_age'] = f'{age:.2f}'
-        if not self.enabled:
-            return Status(OK, 'disabled', values)
-        if self.stale or age > self.state_timeout:
-            return Status(ERROR, f'state/odom stale ({age:.1f} s): zero tau', values)
+        status = input_status(values, 'state/odom', self.state_received, now, self.enabled,
+                              self.stale, self.state_timeout, 'state_age', 'zero tau')
+        if status is not None:
+            return status
         if velocity_law and self.velocity_mode != 'position':
             nu_d = getattr(self.law, 'nu_d', None)
             if nu_d is not None:
