@@ -25,11 +25,15 @@ Pure numpy/scipy, no ROS.
 from __future__ import annotations
 
 from collections import OrderedDict
+from dataclasses import dataclass, field
 import math
 from typing import Callable, Hashable, TypeVar
 
 import numpy as np
 from scipy.linalg import expm
+
+from marine_gnc.kinematics import remove_lever_arm
+from marine_gnc.validation import finite_array, finite_scalar
 
 _T = TypeVar('_T')
 
@@ -157,6 +161,18 @@ def design_model(M, D, antenna) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return M, D, ant
 
 
+@dataclass
+class MeasurementCounters:
+    """Measurement book-keeping both DP observers keep (each adds its last test values)."""
+
+    position_accepted: int = 0
+    position_rejected: int = 0
+    heading_accepted: int = 0
+    heading_rejected: int = 0
+    resets: int = 0
+    _consecutive: dict = field(default_factory=lambda: {'position': 0, 'heading': 0})
+
+
 class PositionWatch:
     """What both DP observers report of their measurement history (mixin): the
     dead-reckoning flag and the counters of :meth:`state_dict`.
@@ -179,3 +195,41 @@ class PositionWatch:
             'heading_accepted': c.heading_accepted, 'heading_rejected': c.heading_rejected,
             'resets': c.resets,
         }
+
+    _finite = staticmethod(finite_array)
+    _scalar = staticmethod(finite_scalar)
+
+    def _take_model(self, M, D, antenna) -> None:
+        """Check the design model (:func:`design_model`) and keep M, D and the antenna's
+        horizontal lever arm ``r_ant``."""
+        M, D, ant = design_model(M, D, antenna)
+        self.M, self.D = M, D
+        self.r_ant = ant[:2].copy()
+
+    def _step_inputs(self, tau, dt, psi_meas) -> tuple | None:
+        """``predict``'s inputs checked (ValueError, state unchanged); the clock ``time``
+        advanced by dt. None when there is nothing to integrate (dt = 0, or not yet
+        initialized), else (tau, dt, psi_meas)."""
+        tau = self._finite('tau', tau, (3,))
+        dt = self._scalar('dt', dt)
+        if dt < 0:
+            raise ValueError(f'dt: must be >= 0, got {dt}')
+        if psi_meas is not None:
+            psi_meas = self._scalar('psi_meas', psi_meas)
+        if dt == 0.0:
+            return None
+        self.time += dt
+        if not self.initialized:
+            return None
+        return tau, dt, psi_meas
+
+    def _position_fix(self, p_ant_ned, psi_meas) -> tuple[np.ndarray, float, bool]:
+        """(z, psi_meas, first): the antenna fix with the lever arm removed and the heading
+        as a float; ``first`` when the fix initialized the observer (counted accepted)."""
+        z = remove_lever_arm(p_ant_ned, psi_meas, self.r_ant)
+        psi_meas = float(psi_meas)
+        if not self.initialized:
+            self.initialize([z[0], z[1], psi_meas])
+            self.counters.position_accepted += 1
+            return z, psi_meas, True
+        return z, psi_meas, False

@@ -52,7 +52,7 @@ Pure numpy/scipy/filterpy, no ROS.
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 import math
 from typing import Sequence
 
@@ -61,11 +61,10 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.stats import chi2
 
-from marine_gnc.estimation.common import (cached, design_model, PositionWatch, rot2_split,
-                                          scaled_expm, scaled_van_loan)
+from marine_gnc.estimation.common import (cached, MeasurementCounters, PositionWatch,
+                                          rot2_split, scaled_expm, scaled_van_loan)
 from marine_gnc.kinematics import ssa
-from marine_gnc.kinematics import remove_lever_arm
-from marine_gnc.validation import finite_array, finite_scalar, vec3
+from marine_gnc.validation import vec3
 
 #: Index slices of the state vector.
 XI1 = slice(0, 3)
@@ -172,17 +171,11 @@ class KalmanParams:
 
 
 @dataclass
-class Counters:
+class Counters(MeasurementCounters):
     """Measurement book-keeping of :class:`DPKalmanFilter`."""
 
-    position_accepted: int = 0
-    position_rejected: int = 0
-    heading_accepted: int = 0
-    heading_rejected: int = 0
-    resets: int = 0
     last_position_nis: float = float('nan')
     last_heading_nis: float = float('nan')
-    _consecutive: dict = field(default_factory=lambda: {'position': 0, 'heading': 0})
 
 
 def wave_model(omega0: np.ndarray, lam: np.ndarray) -> np.ndarray:
@@ -243,10 +236,8 @@ class DPKalmanFilter(PositionWatch):
     """
 
     def __init__(self, M, D, params: KalmanParams | None = None, antenna=(0.0, 0.0, 0.0)):
-        M, D, ant = design_model(M, D, antenna)
+        self._take_model(M, D, antenna)
         self.params = (params or KalmanParams()).validated()
-        self.M, self.D = M, D
-        self.r_ant = ant[:2].copy()
         self._build_model()
         self._cache: OrderedDict = OrderedDict()
         self._S = np.eye(NX)
@@ -356,10 +347,6 @@ class DPKalmanFilter(PositionWatch):
         Qd = S @ Qd0 @ S.T
         return Phi, S @ Gam0, 0.5 * (Qd + Qd.T)
 
-    # -------------------------------------------------------------- validation
-    _finite = staticmethod(finite_array)
-    _scalar = staticmethod(finite_scalar)
-
     # ------------------------------------------------------------------ steps
     def initialize(self, eta) -> None:
         """Start the filter at eta = [N, E, psi] (LF), zero WF, velocity and bias, P = P0."""
@@ -390,17 +377,10 @@ class DPKalmanFilter(PositionWatch):
         ValueError
             On non-finite or wrong-size input; the state is then unchanged.
         """
-        tau = self._finite('tau', tau, (3,))
-        dt = self._scalar('dt', dt)
-        if dt < 0:
-            raise ValueError(f'dt: must be >= 0, got {dt}')
-        if psi_meas is not None:
-            psi_meas = self._scalar('psi_meas', psi_meas)
-        if dt == 0.0:
+        step = self._step_inputs(tau, dt, psi_meas)
+        if step is None:
             return
-        self.time += dt
-        if not self.initialized:
-            return
+        tau, dt, psi_meas = step
         psi = psi_meas if psi_meas is not None else self.kf.x[8] + self.kf.x[5]
         Phi, Gam, Qd = self.discretize(dt, psi)
         self.kf.predict(u=tau, B=Gam, F=Phi, Q=Qd)
@@ -479,11 +459,8 @@ class DPKalmanFilter(PositionWatch):
         ValueError
             On non-finite or wrong-size input; the state is then unchanged.
         """
-        z = remove_lever_arm(p_ant_ned, psi_meas, self.r_ant)
-        psi_meas = float(psi_meas)
-        if not self.initialized:
-            self.initialize([z[0], z[1], psi_meas])
-            self.counters.position_accepted += 1
+        z, psi_meas, first = self._position_fix(p_ant_ned, psi_meas)
+        if first:
             return True
         ok = self._gated_update('position', z, _POS_H, self._R_pos, wrap=False)
         if ok:

@@ -59,25 +59,18 @@ State order as the Kalman filter: x = [xi (6), eta (3), b (3), nu (3)]. Pure num
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 import math
 from typing import Sequence
 
 import numpy as np
 from scipy.linalg import expm
 
-from marine_gnc.estimation.common import cached, design_model, PositionWatch, scaled_expm
-from marine_gnc.estimation.kalman import wave_model
+from marine_gnc.estimation.common import (cached, MeasurementCounters, PositionWatch,
+                                          scaled_expm)
+from marine_gnc.estimation.kalman import BIAS, ETA, NU, NX, wave_model, XI2
 from marine_gnc.kinematics import Rz, ssa
-from marine_gnc.kinematics import remove_lever_arm
-from marine_gnc.validation import finite_array, finite_scalar, vec3
-
-XI1 = slice(0, 3)
-XI2 = slice(3, 6)     # eta_w
-ETA = slice(6, 9)
-BIAS = slice(9, 12)
-NU = slice(12, 15)
-NX = 15
+from marine_gnc.validation import vec3
 
 
 _vec3 = vec3
@@ -188,17 +181,11 @@ def passive_gains(params: PassiveParams, M) -> dict:
 
 
 @dataclass
-class PassiveCounters:
+class PassiveCounters(MeasurementCounters):
     """Measurement book-keeping of :class:`PassiveObserver`."""
 
-    position_accepted: int = 0
-    position_rejected: int = 0
-    heading_accepted: int = 0
-    heading_rejected: int = 0
-    resets: int = 0
     last_position_innovation: float = float('nan')
     last_heading_innovation: float = float('nan')
-    _consecutive: dict = field(default_factory=lambda: {'position': 0, 'heading': 0})
 
 
 class PassiveObserver(PositionWatch):
@@ -220,10 +207,8 @@ class PassiveObserver(PositionWatch):
     """
 
     def __init__(self, M, D, params: PassiveParams | None = None, antenna=(0.0, 0.0, 0.0)):
-        M, D, ant = design_model(M, D, antenna)
+        self._take_model(M, D, antenna)
         self.params = (params or PassiveParams()).validated()
-        self.M, self.D = M, D
-        self.r_ant = ant[:2].copy()
         self.gains = passive_gains(self.params, M)
         self._build_model()
         self._cache: OrderedDict = OrderedDict()
@@ -316,10 +301,6 @@ class PassiveObserver(PositionWatch):
         """A - K C of the vessel-parallel model (all measurements injected)."""
         return self._A_open - self._K @ self._C
 
-    # -------------------------------------------------------------- validation
-    _finite = staticmethod(finite_array)
-    _scalar = staticmethod(finite_scalar)
-
     # ------------------------------------------------------------------ steps
     def initialize(self, eta) -> None:
         """Start at eta (LF) with zero WF motion, velocity and bias; eta is also held as y."""
@@ -347,17 +328,10 @@ class PassiveObserver(PositionWatch):
         ValueError
             Non-finite or wrong-size input (state unchanged).
         """
-        tau = self._finite('tau', tau, (3,))
-        dt = self._scalar('dt', dt)
-        if dt < 0:
-            raise ValueError(f'dt: must be >= 0, got {dt}')
-        if psi_meas is not None:
-            psi_meas = self._scalar('psi_meas', psi_meas)
-        if dt == 0.0:
+        step = self._step_inputs(tau, dt, psi_meas)
+        if step is None:
             return
-        self.time += dt
-        if not self.initialized:
-            return
+        tau, dt, psi_meas = step
         p = self.params
         inject = (self.position_age <= p.position_hold, self.heading_age <= p.heading_hold)
         psi = self._y[2] if psi_meas is None else psi_meas
@@ -405,11 +379,8 @@ class PassiveObserver(PositionWatch):
         Returns True when accepted (or used to initialize / reset), False when gated out.
         Raises ValueError on non-finite or wrong-size input (state unchanged).
         """
-        z = remove_lever_arm(p_ant_ned, psi_meas, self.r_ant)
-        psi_meas = float(psi_meas)
-        if not self.initialized:
-            self.initialize([z[0], z[1], psi_meas])
-            self.counters.position_accepted += 1
+        z, psi_meas, first = self._position_fix(p_ant_ned, psi_meas)
+        if first:
             return True
         x = self.x_
         innov = float(math.hypot(z[0] - x[6] - x[3], z[1] - x[7] - x[4]))
