@@ -25,14 +25,21 @@ def finite_array(name: str, value, shape: tuple) -> np.ndarray:
     return a
 
 
+def as_number(name: str, value, verb: str) -> float:
+    """``float(value)``, else ValueError ``<name><verb> a number, got <value!r>`` for a bool
+    or a value ``float()`` refuses. ``verb``: ``': expected'`` or ``' must be'``, the
+    wording of the validator that calls it."""
+    if isinstance(value, bool):
+        raise ValueError(f'{name}{verb} a number, got {value!r}')
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name}{verb} a number, got {value!r}') from None
+
+
 def finite_scalar(name: str, value) -> float:
     """``value`` as a finite float (a bool is refused), else ValueError."""
-    if isinstance(value, bool):
-        raise ValueError(f'{name}: expected a number, got {value!r}')
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name}: expected a number, got {value!r}') from None
+    v = as_number(name, value, ': expected')
     if not math.isfinite(v):
         raise ValueError(f'{name}: must be finite, got {v}')
     return v
@@ -59,12 +66,7 @@ def vec3(name: str, value) -> np.ndarray:
 def finite_number(name: str, value) -> float:
     """``value`` as a finite float (a bool is refused), else ValueError ``<name> must be a
     number`` / ``<name> must be finite``."""
-    if isinstance(value, bool):
-        raise ValueError(f'{name} must be a number, got {value!r}')
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {value!r}') from None
+    f = as_number(name, value, ' must be')
     if not np.isfinite(f):
         raise ValueError(f'{name} must be finite, got {value!r}')
     return f

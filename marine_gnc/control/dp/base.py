@@ -26,6 +26,7 @@ import numpy as np
 
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.params import ParamSpec
+from marine_gnc.validation import as_number
 
 
 # ----------------------------------------------------------------------------- validation
@@ -117,12 +118,7 @@ def pid_gain(name: str, K) -> np.ndarray:
 
 def _positive(name: str, v) -> float:
     """``v`` as a finite float > 0 (a bool is refused), else ValueError naming ``name``."""
-    if isinstance(v, bool):
-        raise ValueError(f'{name} must be a number, got {v!r}')
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {v!r}') from None
+    f = as_number(name, v, ' must be')
     if not (math.isfinite(f) and f > 0):
         raise ValueError(f'{name} must be positive and finite, got {v!r}')
     return f
