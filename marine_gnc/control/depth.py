@@ -46,6 +46,7 @@ import scipy.linalg
 
 from marine_gnc.control.heading.base import number
 from marine_gnc.control.pole_placement import acker
+from marine_gnc.control.reference import third_order
 from marine_gnc.params import ParamSpec, Registry
 
 #: The depth laws by name (the autopilot's depth mode runs :data:`DEPTH_LAW`).
@@ -93,10 +94,7 @@ class DepthReference:
     def __init__(self, wn: float = 0.1, zeta: float = 1.0):
         self.wn = _positive('wn', wn)
         self.zeta = _positive('zeta', zeta)
-        w, z = self.wn, self.zeta
-        self.A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0],
-                           [-w ** 3, -(2 * z + 1) * w ** 2, -(2 * z + 1) * w]])
-        self.B = np.array([0.0, 0.0, w ** 3])
+        self.A, self.B = third_order(self.wn, self.zeta)
         self._Phi: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.x = np.zeros(3)
 

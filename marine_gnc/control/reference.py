@@ -393,6 +393,16 @@ class AutopilotReference:
         return float(x[2]), float(v[2]), float(a[2])
 
 
+def third_order(wn: float, zeta: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, b) of the third-order reference wn^3 / ((s + wn)(s^2 + 2 zeta wn s + wn^2)) in
+    companion form, state [x_d, x_d_dot, x_d_ddot] (the depth reference (13.210) and the
+    heading reference's ``'third_order'`` form)."""
+    w, z = wn, zeta
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0],
+                  [-w ** 3, -(2 * z + 1) * w ** 2, -(2 * z + 1) * w]])
+    return A, np.array([0.0, 0.0, w ** 3])
+
+
 class HeadingReference:
     """psi_d, r_d, r_d_dot from a (jumping) LOS heading command (Remark 13.1).
 
@@ -431,10 +441,7 @@ class HeadingReference:
             self.A = np.array([[-a, 0.0, 0.0], [a, -a, 0.0], [0.0, a, -a]])
             self.b = np.array([a, 0.0, 0.0])
         else:
-            w, z = self.wn, self.zeta
-            self.A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0],
-                               [-w ** 3, -(2 * z + 1) * w ** 2, -(2 * z + 1) * w]])
-            self.b = np.array([0.0, 0.0, w ** 3])
+            self.A, self.b = third_order(self.wn, self.zeta)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.x = np.zeros(3)
         self.started = False
