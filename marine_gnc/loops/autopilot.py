@@ -605,17 +605,13 @@ class AutopilotLoop(Loop):
         """Watchdog tick at node-clock ``now``: with the IMU older than ``state_timeout``
         the rudder and planes go amidships (shaft held), returned stamped ``now`` on every
         tick while stale."""
-        if self.imu_received is None or not self.enabled:
+        if not self.enabled or not self.went_stale(
+                self.imu_received, now, float(self.values['state_timeout']),
+                lambda age: f'imu/data stale ({age:.2f} s): rudder amidships', self.log):
             return None
-        age = now - self.imu_received
-        if age > float(self.values['state_timeout']):
-            if not self.stale:
-                self.log('error', f'imu/data stale ({age:.2f} s): rudder amidships')
-            self.stale = True
-            self.delta = self.plane = 0.0
-            self.law.reset(0.0)
-            return self.command(now)
-        return None
+        self.delta = self.plane = 0.0
+        self.law.reset(0.0)
+        return self.command(now)
 
     def enable(self, on: bool, now: float) -> tuple[str, ActuatorCommand | None]:
         """``autopilot/enable``: (response message, command to publish or None). Disabling

@@ -413,6 +413,22 @@ class Loop(metaclass=_LoopType):
         self.refused[topic] += 1
         return Refused(topic, reason)
 
+    def went_stale(self, received: float | None, now: float, timeout: float,
+                   text: Callable[[float], str], log: Callable[[str, str], None]) -> bool:
+        """Watchdog tick at ``now``: True, and ``self.stale`` set, when the input last
+        received at ``received`` is older than ``timeout`` (s); the first such tick logs
+        ``text(age)`` at ``'error'`` through ``log(level, text)``. False before any input
+        or while it is fresh (``self.stale`` unchanged)."""
+        if received is None:
+            return False
+        age = now - received
+        if not age > timeout:
+            return False
+        if not self.stale:
+            log('error', text(age))
+        self.stale = True
+        return True
+
     def admit_stamp(self, topic: str, t: float, allow_equal: bool = False) -> None:
         """Refuse (counted) an out-of-order stamp, else accept it."""
         reason = self.stamps.check(topic, t, allow_equal)

@@ -650,17 +650,14 @@ class DPControlLoop(Loop):
     def on_watchdog(self, now: float) -> np.ndarray | None:
         """One watchdog tick: zero tau (to publish with the node-clock stamp) while the
         state is stale after a first state and enabled, else None."""
-        if self.state_received is None or not self.enabled:
+        if not self.enabled or not self.went_stale(
+                self.state_received, now, self.state_timeout,
+                lambda age: f'state/odom stale ({age:.2f} s): zero tau',
+                lambda level, text: self.log.append((level, text))):
             return None
-        age = now - self.state_received
-        if age > self.state_timeout:
-            if not self.stale:
-                self.log.append(('error', f'state/odom stale ({age:.2f} s): zero tau'))
-            self.stale = True
-            self.law.actuators_zeroed()
-            self.tau = np.zeros(3)
-            return self.tau
-        return None
+        self.law.actuators_zeroed()
+        self.tau = np.zeros(3)
+        return self.tau
 
     def enable(self, flag: bool) -> tuple[str, np.ndarray | None]:
         """``dp/enable``: (reply, tau to publish once or None). Disabling gives zero tau

@@ -416,15 +416,10 @@ class GuidanceLoop(Loop):
         """Watchdog tick at node-clock ``now``: with the state older than ``state_timeout``
         the last heading (and speed) is returned for re-publishing, so the autopilot
         holds it."""
-        if self.state_received is None:
-            return None
-        age = now - self.state_received
-        if age > float(self.values['state_timeout']):
-            if not self.stale:
-                self.log('error', f'state/odom lost ({age:.1f} s): holding the last heading')
-            self.stale = True
-            if self.heading is not None:
-                return self._hold(self.heading)
+        if self.went_stale(self.state_received, now, float(self.values['state_timeout']),
+                           lambda age: f'state/odom lost ({age:.1f} s): holding the last '
+                           'heading', self.log) and self.heading is not None:
+            return self._hold(self.heading)
         return None
 
     # ------------------------------------------------------------------ status
