@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -318,6 +318,13 @@ class PlantLoop(Loop):
         """Count a lockstep wait that timed out (the period went on without its command)."""
         self.lockstep_misses += 1
 
+    def _actuator(self, topic: str, index: Callable[[str], int], name: str) -> int:
+        """``index(name)``: the actuator's index, else refused on ``topic`` (counted)."""
+        try:
+            return index(name)
+        except KeyError:
+            raise self.refuse(topic, f'unknown actuator "{name}"') from None
+
     def _fresh_command(self, t: float) -> None:
         self.cmd_stamp = t
         self.cmd_time = self.plant.t
@@ -505,10 +512,7 @@ class VesselPlantLoop(PlantLoop):
         thrust = self.plant.thrust_cmd.copy()
         angle = self.plant.angle_cmd.copy()
         for k, name in enumerate(names):
-            try:
-                i = self.layout.index(name)
-            except KeyError:
-                raise self.refuse(topic, f'unknown actuator "{name}"') from None
+            i = self._actuator(topic, self.layout.index, name)
             th = self.layout.thrusters[i]
             thrust[i] = effort[k] if use_effort else th.thrust_from_speed(velocity[k])
             if position:
@@ -669,10 +673,7 @@ class CraftPlantLoop(PlantLoop):
             raise self.refuse(topic, 'no joint names')
         cmd = self.plant.cmd.copy()
         for k, name in enumerate(names):
-            try:
-                i = self.craft.actuator_index(name)
-            except KeyError:
-                raise self.refuse(topic, f'unknown actuator "{name}"') from None
+            i = self._actuator(topic, self.craft.actuator_index, name)
             spec = self.craft.actuators[i]
             values = fields[spec.field]
             if len(values) != n:
