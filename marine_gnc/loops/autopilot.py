@@ -27,7 +27,8 @@ from marine_gnc.control.heading import HEADING_LAWS, AutopilotDesign, SpeedPI
 from marine_gnc.control.depth import DEPTH_LAW, DEPTH_LAWS
 from marine_gnc.control.reference import AutopilotReference
 from marine_gnc.kinematics import ssa
-from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Status
+from marine_gnc.loops.base import (OK, WARN, input_status, Loop, refused, Status,
+                                   try_designs)
 from marine_gnc.params import ParamSpec, check_values, defaults
 
 #: input topics (the names the refusal counters use)
@@ -380,24 +381,19 @@ class AutopilotLoop(Loop):
         """Reason to refuse the parameters being set ``values`` (merged with the current
         ones), or None. The selected law is built and kept for :meth:`apply`; another law
         whose gains change is built too, so that a later switch to it cannot fail."""
+        reason = None
         if any(k in values for k in LAW_KEYS):
             v = self._merged(LAW_KEYS, values)
             others = [n for n, cls in HEADING_LAWS.items()
                       if n != v['law'] and any(s.name in values for s in cls.GAINS)]
-            for name in [v['law']] + others:
-                try:
-                    law = self._build(v, name)
-                except ValueError as exc:
-                    return (f'{name} design refused: {exc}; running law "{self.law.name}" '
-                            'kept')
-                if name == v['law']:
-                    self._candidate = law
-        if any(k in values for k in REF_KEYS):
-            try:
-                AutopilotReference.from_params(self._merged(REF_KEYS, values))
-            except ValueError as exc:
-                return f'reference model refused: {exc}'
-        return None
+            law, reason = try_designs([v['law']] + others, lambda name: self._build(v, name),
+                                      self.law.name)
+            if law is not None:
+                self._candidate = law
+        if reason is None and any(k in values for k in REF_KEYS):
+            reason = refused('reference model', lambda: AutopilotReference.from_params(
+                self._merged(REF_KEYS, values)))
+        return reason
 
     def apply(self, values: dict) -> None:
         """Take accepted parameters: a law change swaps in the validated law (bumpless from
@@ -441,11 +437,7 @@ class AutopilotLoop(Loop):
         """Surge speed setpoint (m/s) in [0, ``max_speed``]; else refused (counted).
         ``now``, ``wall``: as :meth:`on_heading`."""
         v = u_d
-        vmax = float(self.values['max_speed'])
-        if not math.isfinite(v) or v < 0.0 or v > vmax:
-            raise self.refuse(AUTOPILOT_SPEED, f'speed {v} outside [0, {vmax:.2f}] m/s; '
-                              'previous setpoint kept')
-        self.speed_sp = float(v)
+        self.speed_sp = self._in_range(AUTOPILOT_SPEED, v, 'max_speed', 'speed', '.2f', 'm/s')
         self._note(AUTOPILOT_SPEED, self.speed_sp, now, wall, f'speed setpoint {v:.2f} m/s')
 
     def on_depth(self, z_d: float, now: float | None = None,
@@ -456,12 +448,18 @@ class AutopilotLoop(Loop):
             raise self.refuse(AUTOPILOT_DEPTH, f'no depth mode for {self.vessel_name} '
                               '(no stern planes)')
         v = z_d
-        vmax = float(self.values['max_depth'])
-        if not math.isfinite(v) or v < 0.0 or v > vmax:
-            raise self.refuse(AUTOPILOT_DEPTH, f'depth {v} outside [0, {vmax:.1f}] m; '
-                              'previous setpoint kept')
-        self.depth_sp = float(v)
+        self.depth_sp = self._in_range(AUTOPILOT_DEPTH, v, 'max_depth', 'depth', '.1f', 'm')
         self._note(AUTOPILOT_DEPTH, self.depth_sp, now, wall, f'depth setpoint {v:.2f} m')
+
+    def _in_range(self, topic: str, v: float, limit: str, what: str, fmt: str,
+                  unit: str) -> float:
+        """``float(v)`` for a finite v in [0, values[limit]]; else refused on ``topic`` (the
+        bound printed with ``fmt``), the previous setpoint kept."""
+        vmax = float(self.values[limit])
+        if not math.isfinite(v) or v < 0.0 or v > vmax:
+            raise self.refuse(topic, f'{what} {v} outside [0, {vmax:{fmt}}] {unit}; '
+                              'previous setpoint kept')
+        return float(v)
 
     def _note(self, topic: str, value: float, now: float | None, wall: float | None,
               text: str) -> None:
@@ -607,17 +605,13 @@ class AutopilotLoop(Loop):
         """Watchdog tick at node-clock ``now``: with the IMU older than ``state_timeout``
         the rudder and planes go amidships (shaft held), returned stamped ``now`` on every
         tick while stale."""
-        if self.imu_received is None or not self.enabled:
+        if not self.enabled or not self.went_stale(
+                self.imu_received, now, float(self.values['state_timeout']),
+                lambda age: f'imu/data stale ({age:.2f} s): rudder amidships', self.log):
             return None
-        age = now - self.imu_received
-        if age > float(self.values['state_timeout']):
-            if not self.stale:
-                self.log('error', f'imu/data stale ({age:.2f} s): rudder amidships')
-            self.stale = True
-            self.delta = self.plane = 0.0
-            self.law.reset(0.0)
-            return self.command(now)
-        return None
+        self.delta = self.plane = 0.0
+        self.law.reset(0.0)
+        return self.command(now)
 
     def enable(self, on: bool, now: float) -> tuple[str, ActuatorCommand | None]:
         """``autopilot/enable``: (response message, command to publish or None). Disabling
@@ -665,14 +659,11 @@ class AutopilotLoop(Loop):
                 values['depth'] = f'{self.z:.2f}'
         if self.last_error:
             values['last_error'] = self.last_error
-        if self.imu_received is None:
-            return Status(WARN, 'waiting for imu/data', values)
-        age = now - self.imu_received
-        values['imu_age'] = f'{age:.2f}'
-        if not self.enabled:
-            return Status(OK, 'disabled', values)
-        if self.stale or age > float(self.values['state_timeout']):
-            return Status(ERROR, f'imu/data stale ({age:.1f} s): rudder amidships', values)
+        status = input_status(values, 'imu/data', self.imu_received, now, self.enabled,
+                              self.stale, float(self.values['state_timeout']), 'imu_age',
+                              'rudder amidships')
+        if status is not None:
+            return status
         if self.psi_d is not None:
             values['heading_error_deg'] = f'{math.degrees(ssa(self.psi - self.psi_d)):.2f}'
         if self.speed is not None and not self._speed_fresh(now):

@@ -24,7 +24,9 @@ import math
 
 import numpy as np
 
+from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.params import ParamSpec
+from marine_gnc.validation import as_number
 
 
 # ----------------------------------------------------------------------------- validation
@@ -116,12 +118,7 @@ def pid_gain(name: str, K) -> np.ndarray:
 
 def _positive(name: str, v) -> float:
     """``v`` as a finite float > 0 (a bool is refused), else ValueError naming ``name``."""
-    if isinstance(v, bool):
-        raise ValueError(f'{name} must be a number, got {v!r}')
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {v!r}') from None
+    f = as_number(name, v, ' must be')
     if not (math.isfinite(f) and f > 0):
         raise ValueError(f'{name} must be positive and finite, got {v!r}')
     return f
@@ -191,6 +188,18 @@ class DPLaw:
         The integral action keeps its force: ``set_integral_tau(psi, old.integral_tau(psi))``.
         """
         self.set_integral_tau(psi, old.integral_tau(psi))
+
+    def _ned_tracking(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """R(psi), the NED error e = eta - eta_d (heading through ssa), its rate
+        e_dot = R nu - eta_d_dot and the acceleration feedforward (eta_d_ddot, or zeros
+        without ``feedforward``): the error terms of (13.194) and (13.218)."""
+        R = Rz(eta[2])
+        e = eta - eta_d
+        e[2] = ssa(e[2])
+        e_dot = R @ nu - eta_d_dot
+        acc = eta_d_ddot if self.feedforward else np.zeros(3)
+        return R, e, e_dot, acc
 
     def set_tau_max(self, tau_max) -> None:
         """Per-DOF output limit (3 positive values), or None for no saturation."""
