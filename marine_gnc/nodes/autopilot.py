@@ -184,11 +184,6 @@ class Autopilot(c.GncNode):
         response.success = True
         return response
 
-    # ------------------------------------------------------------------ diagnostics
-    def diagnostic_status(self):
-        st = self.loop.status(self.now_sec())
-        return st.level, st.message, st.values
-
 
 def parameters(over: dict) -> tuple[list, str]:
     """The autopilot's parameters for ``--help``: the craft's, then the laws' (their

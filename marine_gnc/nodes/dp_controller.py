@@ -240,11 +240,6 @@ class DPController(c.GncNode):
         response.success = True
         return response
 
-    # ------------------------------------------------------------------ diagnostics
-    def diagnostic_status(self):
-        st = self.loop.status(self.now_sec())
-        return st.level, st.message, st.values
-
 
 def parameters(over: dict) -> tuple[list, str]:
     """The controller's parameters for ``--help`` (every law's, for the ``vessel`` given)."""

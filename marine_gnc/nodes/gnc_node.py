@@ -723,8 +723,13 @@ class GncNode(Node):
 
     # ----- diagnostics
     def diagnostic_status(self) -> tuple[int, str, dict[str, Any]]:
-        """Hook: (level, message, values) for ``/diagnostics`` (subclasses extend)."""
-        return DiagnosticStatus.OK, 'ok', {}
+        """Hook: (level, message, values) for ``/diagnostics``: the loop's ``Status`` for a
+        shell with a ``loop`` (subclasses extend), else OK."""
+        loop = getattr(self, 'loop', None)
+        if loop is None:
+            return DiagnosticStatus.OK, 'ok', {}
+        st = loop.status(self.now_sec())
+        return st.level, st.message, st.values
 
     def publish_diagnostics(self) -> None:
         """Publish one DiagnosticArray with this node's status and refusal counters."""

@@ -231,11 +231,6 @@ class LosGuidanceNode(c.GncNode):
         """State lost: re-publish the last heading so the autopilot holds it."""
         self._run(self.loop.on_watchdog, self.now_sec())
 
-    # ------------------------------------------------------------------ diagnostics
-    def diagnostic_status(self):
-        st = self.loop.status(self.now_sec())
-        return st.level, st.message, st.values
-
 
 #: ``waypoints`` as ``--help`` shows it (declared with dynamic typing, see
 #: :meth:`LosGuidanceNode.declare_route_param`)

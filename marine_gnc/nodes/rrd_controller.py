@@ -174,11 +174,6 @@ class RRDControllerNode(c.GncNode):
         response.success = True
         return response
 
-    # ------------------------------------------------------------------ diagnostics
-    def diagnostic_status(self):
-        st = self.loop.status(self.now_sec())
-        return st.level, st.message, st.values
-
 
 # the name the brief asks for
 RRDController = RRDControllerNode

@@ -208,10 +208,6 @@ class VisualizationNode(c.GncNode):
         if self.pub_enu is not None:
             self.pub_enu.publish(marker_array(shapes, self.enu_frame_id, True, stamp))
 
-    def diagnostic_status(self):
-        st = self.loop.status(self.now_sec())
-        return st.level, st.message, st.values
-
 
 #: the node's parameters for ``--help`` (the same for any ``-p`` value)
 parameters = c.fixed_parameters(viz.PARAMS)
