@@ -55,7 +55,6 @@ from sensor_msgs.msg import Imu, JointState, NavSatFix
 from std_msgs.msg import Float64, Int32
 import yaml
 
-from marine_gnc import jsonout
 from marine_gnc.runs import analysis
 from marine_gnc.bags import BagWriter, header_stamp_ns, NAMESPACE_KEY, qos_profile_dict
 from marine_gnc.config import ConfigError
@@ -66,9 +65,10 @@ from marine_gnc.names import ACTIVE_LEG
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.stack import check_parameters, IntraProcess, NODES
 from marine_gnc.runs import cli, use_cases
-from marine_gnc.runs.batch import add_run_arguments, prepare, report, run_in_process
+from marine_gnc.runs.batch import (add_run_arguments, prepare, report, run_in_process,
+                                   write_outputs)
 from marine_gnc.runs.scenario import (AUTOPILOT_SETPOINTS, craft_figures, judge_figures,
-                                      Scenario, plot)
+                                      Scenario)
 
 #: Setpoints of the timeline are sent this long (simulated s) before their time.
 SETPOINT_LEAD = 2.0
@@ -510,12 +510,7 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
         code = 3
     elif not summary.get('pass'):
         code = 1
-    with open(out / 'summary.json', 'w', encoding='utf-8') as f:
-        jsonout.dump(summary, f, analysis.absent_reason(run.info, run.info.duration),
-                     indent=2)
-    if make_plot:
-        plot(run.info, run.rec, run.layout, out / 'dp.png',
-             f'{sc.name} ({summary["law"]}): {sc.description}')
+    write_outputs(summary, run, sc, out, make_plot)
     if scratch is not None:
         scratch.cleanup()
     if not quiet:

@@ -102,15 +102,23 @@ def run_in_process(sc: Scenario, out: Path, overrides: dict | None = None,
         'lockstep_misses': 0, 'messages': counts,
         'refused': [str(r) for r in stack.refused[:20]],
     })
+    write_outputs(summary, run, sc, out, make_plot)
+    if not quiet:
+        report(summary, out)
+    return (0 if summary.get('pass') else 1), summary
+
+
+def write_outputs(summary: dict, run, sc: Scenario, out: Path, make_plot: bool) -> None:
+    """``summary.json`` (strict JSON: a figure the run could not give is null, its reason
+    named) and, with ``make_plot``, ``dp.png``, of the run evaluated from its bag (``run``:
+    :func:`marine_gnc.runs.analysis.run_from_messages`'s result): the same files for the
+    in-process runner and the node runner."""
     with open(out / 'summary.json', 'w', encoding='utf-8') as f:
         jsonout.dump(summary, f, analysis.absent_reason(run.info, run.info.duration),
                      indent=2)
     if make_plot:
         plot(run.info, run.rec, run.layout, out / 'dp.png',
              f'{sc.name} ({summary["law"]}): {sc.description}')
-    if not quiet:
-        report(summary, out)
-    return (0 if summary.get('pass') else 1), summary
 
 
 def _progress(sc: Scenario, stack, wall: float) -> None:
