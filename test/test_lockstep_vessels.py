@@ -34,7 +34,11 @@ SEEDS = {'v1': 1, 'v2': 2, 'v3': 3}
 
 def _params(node: str, seed: int) -> dict:
     if node == 'simulator':
-        return {'lockstep': True, 'real_time_factor': 1000.0, 'seed': seed}
+        # real time x 10: a simulator started last (its loop already up) runs at once; the
+        # probe, whose discovery lags on a loaded machine, then still finds the first 15 s in
+        # the ground truth's transient-local history (1000 samples: 10 s of wall time here;
+        # at x 1000 they were gone after about 2 s, and a hog run compared nothing)
+        return {'lockstep': True, 'real_time_factor': 10.0, 'seed': seed}
     return {'use_sim_time': True}
 
 
