@@ -259,8 +259,9 @@ class Simulator(c.GncNode):
             wind.header.frame_id = c.BASE_FRD
             wind.vector.x, wind.vector.y = float(out.wind[0]), float(out.wind[1])
             self.pub_wind.publish(wind)
-        if self.pub_gt.get_subscription_count():
-            self.pub_gt.publish(c.make_odom(out.eta, out.nu, stamp))
+        # always, read or not: its transient-local history is what a reader matching late
+        # gets (the last 1000 samples)
+        self.pub_gt.publish(c.make_odom(out.eta, out.nu, stamp))
         if self.pub_gt_wave.get_subscription_count():
             self.pub_gt_wave.publish(c.make_pose(out.eta_w, stamp))
 
