@@ -72,15 +72,18 @@ def test_nan_gnss_fix_is_refused(stack):
     probe, _, _, pub_fix = stack
     before = _refused(probe, 'kalman_observer', 'gnss/fix')
     fix = NavSatFix()
-    fix.header.stamp = probe.node.get_clock().now().to_msg()
     fix.header.frame_id = 'gnss_link'
     fix.latitude = math.nan
     fix.longitude = 10.4
-    for _ in range(3):
+
+    def sent_and_refused() -> bool:
+        # the fix goes best effort, as a receiver's does: under a CPU hog three copies sent
+        # once were all lost (an empty observer log); sent again until one is refused
+        fix.header.stamp = probe.node.get_clock().now().to_msg()
         pub_fix.publish(fix)
         probe.spin_for(0.2)
-    assert probe.spin_until(lambda: _refused(probe, 'kalman_observer', 'gnss/fix') > before,
-                            15.0)
+        return _refused(probe, 'kalman_observer', 'gnss/fix') > before
+    assert probe.spin_until(sent_and_refused, 15.0)
     probe.msgs[c.STATE_ODOM].clear()
     probe.spin_until(lambda: len(probe.msgs[c.STATE_ODOM]) > 20, 20.0)
     for m in probe.msgs[c.STATE_ODOM]:
