@@ -6,10 +6,10 @@ queries and the nodes' answers on ``/<ns>/lockstep/...``). A vessel's trajectory
 truth, seeded) in a group of two and of three, its nodes started one after the other in an
 order mixing the vessels (a controller before its simulator, a simulator last), is bitwise
 the one of the same vessel alone on the domain; each vessel starts (its clock leaves 0)
-within 10 s of its last node on the graph (1-4 s quiet), without the 20 s "starting anyway"
-fallback and without hearing another vessel's nodes. Meanwhile the test's node watches ``/clock`` (no
-publisher, nothing sent) and each vessel's clock (one publisher, forward only), and no node
-restarts its time line.
+within 10 s of its last node on the graph (1-4 s quiet), without the 20 s "starting
+anyway" fallback and without hearing another vessel's nodes. Meanwhile the test's node
+watches ``/clock`` (no publisher, nothing sent) and each vessel's clock (one publisher,
+forward only), and no node restarts its time line.
 """
 
 from __future__ import annotations
