@@ -20,7 +20,6 @@ nannies set the same environment variables for their workers).
 from __future__ import annotations
 
 from dataclasses import dataclass
-import functools
 import logging
 import os
 from pathlib import Path
@@ -72,7 +71,6 @@ def single_blas_thread() -> None:
     _BLAS_DONE = True
 
 
-@functools.lru_cache(maxsize=1)
 def check_address(address: str) -> str:
     """A scheduler address ``tcp://HOST:PORT`` or ``tls://HOST:PORT``, as given.
 

@@ -7,12 +7,14 @@ its own): the probe imported it from ``cluster`` before, an import cycle.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from pathlib import Path
 
 from marine_gnc.config import config_dir
 
 
+@functools.lru_cache(maxsize=1)
 def code_digest() -> str:
     """Short SHA-256 of this ``marine_gnc``: its Python sources and its config YAML files.
 
