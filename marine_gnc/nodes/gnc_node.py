@@ -37,8 +37,6 @@ from marine_gnc.config import ConfigError
 from marine_gnc.frames import finite, stamp_to_sec
 from marine_gnc.loops.base import (CLOCK_MISMATCH, ClockCheck, FUTURE_STAMP_TOLERANCE,
                                    MAX_INPUT_RATE, rate_reason, Refused, StampGuard)
-#: ``datum_lat``/``datum_lon`` (:meth:`GncNode.declare_datum`)
-# datum_lat_deg, datum_lon_deg (deg) and the deprecated radian datum_lat, datum_lon
 from marine_gnc.loops.datum import DATUM_SPECS, datum_followers, resolve_datum
 from marine_gnc.loops.lockstep import encode as encode_report, NONE as NO_STAMP, Report
 from marine_gnc.nodes.bounds import bound_check, byte_bound, type_name
@@ -50,6 +48,9 @@ from marine_gnc.nodes.qos import (CHEAP_DROP_TOPICS, CLOCK, DIAGNOSTICS, DROP_LO
 from marine_gnc.params import ParamSpec
 
 Validator = Callable[[Any], 'str | None']
+#: why a held side message was dropped (:meth:`GncNode._hold`)
+SUPERSEDED = (f'superseded: more than {SIDE_INPUT_BUDGET} side messages between two path '
+              'messages')
 #: The node being built last (its fully qualified name): a refused start-up parameter names
 #: the file that gave it (:func:`marine_gnc.nodes.process.with_source`).
 BUILDING = ['']
@@ -165,8 +166,11 @@ class GncNode(Node):
         self._stamped_pubs: list = []
         self._clock_topics: list[str] = []  # the time source's /clock subscription (sim time)
         self.refused: Counter = Counter()   # topic -> inputs refused (also /clock's)
-        # side inputs (SIDE_TOPICS): [budget left, held (topic -> (bytes, serve)), path subs]
-        self._side: list = [SIDE_INPUT_BUDGET, {}, 0]
+        # side inputs (SIDE_TOPICS): the budget left until the next path message, whether
+        # the node has a path input at all, the messages held past the budget
+        self._side_budget = SIDE_INPUT_BUDGET
+        self._has_path = False
+        self._held_side: dict[str, tuple[bytes, Callable[[bytes], None]]] = {}
         self.held: Counter = Counter()      # topic -> side messages held past the budget
         super().__init__(node_name, **kwargs)
         BUILDING[0] = self.get_fully_qualified_name()  # a refusal below names its file
@@ -255,11 +259,10 @@ class GncNode(Node):
         if cheap:
             self._previous_cells.append(previous)
         drop = self._drop
-        side_state = self._side
         side = topic in SIDE_TOPICS
         path = read is not None and not side and topic != CLOCK
-        if path:
-            side_state[2] += 1
+        self._has_path = self._has_path or path
+        held = self._held_side
 
         def checked(msg) -> None:
             reason = bounded(msg)
@@ -282,10 +285,17 @@ class GncNode(Node):
                 recv[cell[0]] = t_ns
                 deliver(msg)
 
+        def note(data: bytes) -> None:
+            """Count a message taken unread in the lockstep report."""
+            if read is not None and len(data) >= 12:
+                recv[cell[0]] = header_stamp_ns(data)
+
+        def take(data: bytes) -> None:
+            on_msg(deserialize_message(data, msg_type))
+
         def on_bytes(data: bytes) -> None:
             if len(data) > limit:
-                if read is not None and len(data) >= 12:
-                    recv[cell[0]] = header_stamp_ns(data)
+                note(data)
                 return refuse(topic, f'{len(data)} bytes, above the bound {limit} bytes of '
                               f'{type_name(msg_type)}')
             if cheap:
@@ -298,44 +308,36 @@ class GncNode(Node):
                 if reason:
                     return drop(topic, reason)
                 previous[0], previous[1] = data, t_ns
-            on_msg(deserialize_message(data, msg_type))
-        if side:
-            def serve(data: bytes) -> None:
-                if side_state[0] > 0 or not side_state[2]:
-                    side_state[0] -= 1
-                    return on_bytes(data)
-                if read is not None and len(data) >= 12:
-                    recv[cell[0]] = header_stamp_ns(data)   # taken: the lockstep's count
-                self._hold(topic, data, on_bytes)
-        elif path:
-            def serve(data: bytes) -> None:
-                if side_state[1]:
+            if path:                # taken: what is held goes first, the budget is renewed
+                if held:
                     self._serve_held()
-                side_state[0] = SIDE_INPUT_BUDGET
-                on_bytes(data)
-        else:
-            serve = on_bytes
+                self._side_budget = SIDE_INPUT_BUDGET
+            elif side:
+                if self._side_budget <= 0 and self._has_path:
+                    note(data)
+                    return self._hold(topic, data, take)
+                self._side_budget -= 1
+            take(data)
 
-        sub = super().create_subscription(msg_type, topic, serve, qos_profile, raw=True,
+        sub = super().create_subscription(msg_type, topic, on_bytes, qos_profile, raw=True,
                                           **kwargs)
         sub.typed_callback = on_msg
         return self._track(sub, cell) if read is not None else sub
 
-    def _hold(self, topic: str, data: bytes, serve: Callable[[bytes], None]) -> None:
+    def _hold(self, topic: str, data: bytes, take: Callable[[bytes], None]) -> None:
         """Hold a side message past the budget (:data:`SIDE_TOPICS`) for the next path
         message; a newer one on the same topic replaces it (dropped, counted)."""
-        held = self._side[1]
+        held = self._held_side
         if topic in held:
             del held[topic]         # re-inserted below: the arrival order of what is held
-            self._drop(topic, f'superseded: more than {SIDE_INPUT_BUDGET} side messages '
-                       'between two path messages')
-        held[topic] = (data, serve)
+            self._drop(topic, SUPERSEDED)
+        held[topic] = (data, take)
         self.held[topic] += 1
 
     def _serve_held(self) -> None:
         """Serve the held side messages (arrival order), before the path message that
         follows them."""
-        held = self._side[1]
+        held = self._held_side
         while held:
             topic = next(iter(held))
             data, serve = held.pop(topic)
@@ -399,7 +401,6 @@ class GncNode(Node):
         st.values = [KeyValue(key=k, value=v) for k, v in encode_report(rep)]
         self._report_pub.publish(st)
 
-    # ----- parameters
     # ----- the time line
     def _restart_time_line(self, jumped: bool) -> str:
         """Forget every stamp seen (the shell's and the loop's): after a backwards clock jump
@@ -756,15 +757,14 @@ class GncNode(Node):
             values[f'dropped {topic}'] = n
         for topic, n in sorted(self.held.items()):
             values[f'held {topic}'] = n
+        for topic, n in sorted(self.refused.items()):
+            values[f'refused {topic}'] = n
         st = DiagnosticStatus()
-        st.level = level if isinstance(level, bytes) else bytes([int(level)])
+        st.level = bytes([level])
         st.name = self.get_fully_qualified_name()
         st.hardware_id = 'marine_gnc'
         st.message = message
-        vals = dict(values)
-        for topic, n in sorted(self.refused.items()):
-            vals[f'refused {topic}'] = n
-        st.values = [KeyValue(key=str(k), value=str(v)) for k, v in vals.items()]
+        st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]

@@ -25,8 +25,12 @@ from marine_gnc.names import (  # noqa: F401 - re-exported for the shells
 #: never news: dropped before deserialization (counted, logged on events: the first and every
 #: 1000th), so that a flood of repeats costs a comparison, not a decode and a refusal.
 CHEAP_DROP_TOPICS = frozenset({GNSS, IMU})
-#: Inputs outside the state -> tau -> command path (commands of an operator or a planner:
-#: only the newest matters). rclpy's executors have no priorities (the events executor
+#: Commands of an operator or a planner: stamped by a tool on its own clock (checked on their
+#: content, not their stamp) and only the newest one matters.
+COMMAND_TOPICS = frozenset({DP_SETPOINT, WAYPOINTS, AUTOPILOT_HEADING, AUTOPILOT_SPEED,
+                            AUTOPILOT_DEPTH, DP_VELOCITY_SETPOINT})
+#: Inputs outside the state -> tau -> command path (the commands and actuator health: only
+#: the newest matters). rclpy's executors have no priorities (the events executor
 #: serves messages in arrival order, the single-threaded one in wait-set order), so a node
 #: gives its path inputs precedence by admission: between two messages of its path inputs
 #: (any other stamped input but /clock) it serves at most :data:`SIDE_INPUT_BUDGET` of these;
@@ -35,8 +39,7 @@ CHEAP_DROP_TOPICS = frozenset({GNSS, IMU})
 #: setpoints then costs the path a bounded amount of work per period, and the newest one
 #: still takes effect before the state that follows it. A node with no path input (none
 #: subscribed) serves every side message.
-SIDE_TOPICS = frozenset({DP_SETPOINT, WAYPOINTS, AUTOPILOT_HEADING, AUTOPILOT_SPEED,
-                         AUTOPILOT_DEPTH, ACTUATOR_HEALTH, DP_VELOCITY_SETPOINT})
+SIDE_TOPICS = COMMAND_TOPICS | {ACTUATOR_HEALTH}
 #: side messages served between two path messages (:data:`SIDE_TOPICS`)
 SIDE_INPUT_BUDGET = 10
 #: a cheap drop is logged at the first and then every this many drops of a topic
@@ -44,8 +47,7 @@ DROP_LOG_EVERY = 1000
 #: Stamped inputs whose stamp is not checked against the node's clock: the clock itself,
 #: diagnostics, and commands that are scheduled by their stamp or stamped by a tool on
 #: another clock (a setpoint or a route is refused on its content, not its stamp).
-FUTURE_EXEMPT = frozenset({CLOCK, DIAGNOSTICS, DP_SETPOINT, WAYPOINTS, AUTOPILOT_HEADING,
-                           AUTOPILOT_SPEED, AUTOPILOT_DEPTH, DP_VELOCITY_SETPOINT})
+FUTURE_EXEMPT = COMMAND_TOPICS | {CLOCK, DIAGNOSTICS}
 
 # --------------------------------------------------------------------------- QoS
 #: Inputs where only the newest message matters (a command): a subscription of depth 1.
