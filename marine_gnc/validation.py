@@ -136,3 +136,28 @@ def positive_semidefinite(name: str, X: np.ndarray) -> np.ndarray:
     if np.linalg.eigvalsh(X).min() < -1e-12 * max(1.0, np.abs(X).max()):
         raise ValueError(f'{name} must be positive semi-definite')
     return X
+
+
+def number(name: str, x, lo: float | None = None, lo_open: bool = False,
+           allow_inf: bool = False) -> float:
+    """A finite float (or inf when allowed), checked against a lower bound.
+
+    The check of the autopilot laws, reference and depth models (their refusal texts,
+    ``<name> must be ...``, are part of the node's behaviour; the other checks here word
+    them differently).
+
+    Raises
+    ------
+    ValueError
+        Not a number, NaN, inf (unless ``allow_inf``) or below ``lo`` (at ``lo`` when
+        ``lo_open``), naming ``name``.
+    """
+    try:
+        x = float(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'{name} must be a number, got {x!r}') from exc
+    if math.isnan(x) or (not allow_inf and not math.isfinite(x)):
+        raise ValueError(f'{name} must be finite, got {x}')
+    if lo is not None and (x <= lo if lo_open else x < lo):
+        raise ValueError(f'{name} must be {">" if lo_open else ">="} {lo}, got {x}')
+    return x

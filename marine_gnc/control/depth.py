@@ -44,10 +44,10 @@ from typing import Callable
 import numpy as np
 import scipy.linalg
 
-from marine_gnc.control.heading.base import number
 from marine_gnc.control.pole_placement import acker
 from marine_gnc.control.reference import third_order
 from marine_gnc.params import ParamSpec, Registry
+from marine_gnc.validation import number
 
 #: The depth laws by name (the autopilot's depth mode runs :data:`DEPTH_LAW`).
 DEPTH_LAWS = Registry('depth')

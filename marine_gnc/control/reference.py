@@ -58,9 +58,9 @@ import math
 import numpy as np
 import scipy.linalg
 
-from marine_gnc.control.heading.base import number
 from marine_gnc.kinematics import ssa
 from marine_gnc.params import ParamSpec
+from marine_gnc.validation import number
 
 FORMS = ('cascade', 'third_order')
 

@@ -17,35 +17,12 @@ import numpy as np
 
 from marine_gnc.kinematics import ssa
 from marine_gnc.params import ParamSpec, Registry
+from marine_gnc.validation import number  # noqa: F401 (the laws import it from here)
 
 #: The heading laws by name, in the order of the README table (the node's ``law`` choices):
 #: each law module registers its class with ``@HEADING_LAWS.register``;
 #: :mod:`marine_gnc.control.heading.registry` imports them in that order.
 HEADING_LAWS = Registry('heading')
-
-
-def number(name: str, x, lo: float | None = None, lo_open: bool = False,
-           allow_inf: bool = False) -> float:
-    """A finite float (or inf when allowed), checked against a lower bound.
-
-    The autopilot's own check (its refusal texts, ``<name> must be ...``, are part of the
-    node's behaviour; :mod:`marine_gnc.validation` words them differently).
-
-    Raises
-    ------
-    ValueError
-        Not a number, NaN, inf (unless ``allow_inf``) or below ``lo`` (at ``lo`` when
-        ``lo_open``), naming ``name``.
-    """
-    try:
-        x = float(x)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f'{name} must be a number, got {x!r}') from exc
-    if math.isnan(x) or (not allow_inf and not math.isfinite(x)):
-        raise ValueError(f'{name} must be finite, got {x}')
-    if lo is not None and (x <= lo if lo_open else x < lo):
-        raise ValueError(f'{name} must be {">" if lo_open else ">="} {lo}, got {x}')
-    return x
 
 
 # ----------------------------------------------------------------------------- model
