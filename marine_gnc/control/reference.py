@@ -60,7 +60,7 @@ import scipy.linalg
 
 from marine_gnc.kinematics import ssa
 from marine_gnc.params import ParamSpec
-from marine_gnc.validation import number
+from marine_gnc.validation import number, positive_finite
 
 FORMS = ('cascade', 'third_order')
 
@@ -71,13 +71,6 @@ def _vec3(name: str, x, positive: bool = False, allow_inf: bool = False) -> np.n
         raise ValueError(f'{name} must be finite, got {x}')
     if positive and np.any(x <= 0):
         raise ValueError(f'{name} must be positive, got {x}')
-    return x
-
-
-def _check_positive(name: str, x: float) -> float:
-    x = float(x)
-    if not (math.isfinite(x) and x > 0.0):
-        raise ValueError(f'{name} must be > 0 and finite, got {x}')
     return x
 
 
@@ -430,9 +423,9 @@ class HeadingReference:
         if form not in FORMS:
             raise ValueError(f'form must be one of {FORMS}, got {form!r}')
         self.form = form
-        self.T = _check_positive('T', T)
-        self.wn = _check_positive('wn', wn)
-        self.zeta = _check_positive('zeta', zeta)
+        self.T = positive_finite('T', T)
+        self.wn = positive_finite('wn', wn)
+        self.zeta = positive_finite('zeta', zeta)
         if not r_max > 0.0:
             raise ValueError(f'r_max must be > 0, got {r_max}')
         self.r_max = float(r_max)
@@ -517,7 +510,7 @@ class SpeedReference:
     constant ``T`` (s); integrated exactly for a zero-order-hold input."""
 
     def __init__(self, T: float = 5.0):
-        self.T = _check_positive('T', T)
+        self.T = positive_finite('T', T)
         self.u_d = None
         self.u_cmd = 0.0
 
