@@ -61,13 +61,6 @@ BOUNDARY_LAYERS: dict[str, Callable[[float], float]] = {
 }
 
 
-def _positive(name: str, x: float) -> float:
-    v = number(name, x)
-    if not v > 0.0:
-        raise ValueError(f'{name} must be > 0, got {v}')
-    return v
-
-
 def _check_poles(poles, n: int) -> np.ndarray:
     """n stable poles, complex ones in conjugate pairs (else ValueError with the reason)."""
     p = np.atleast_1d(np.asarray(poles, dtype=complex))
@@ -92,8 +85,8 @@ class DepthReference:
     """
 
     def __init__(self, wn: float = 0.1, zeta: float = 1.0):
-        self.wn = _positive('wn', wn)
-        self.zeta = _positive('zeta', zeta)
+        self.wn = number('wn', wn, 0, lo_open=True)
+        self.zeta = number('zeta', zeta, 0, lo_open=True)
         self.A, self.B = third_order(self.wn, self.zeta)
         self._Phi: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.x = np.zeros(3)
@@ -196,10 +189,10 @@ class DepthSlidingMode:
             raise ValueError(f'boundary must be one of {sorted(BOUNDARY_LAYERS)}, '
                              f'got {boundary!r}')
         self.A, self.b = A, b
-        self.U0 = _positive('U0', U0)
-        self.eta = _positive('eta', eta)
-        self.phi = _positive('phi', phi)
-        self.delta_max = _positive('delta_max', delta_max)
+        self.U0 = number('U0', U0, 0, lo_open=True)
+        self.eta = number('eta', eta, 0, lo_open=True)
+        self.phi = number('phi', phi, 0, lo_open=True)
+        self.delta_max = number('delta_max', delta_max, 0, lo_open=True)
         self.u_min_ratio = number('u_min_ratio', u_min_ratio)
         self.boundary = boundary
         self._sat = BOUNDARY_LAYERS[boundary]
@@ -283,7 +276,7 @@ class DepthSlidingMode:
         z, theta, q, w, u, z_d = (number(n, v) for n, v in
                                   (('z', z), ('theta', theta), ('q', q), ('w', w), ('u', u),
                                    ('z_d', z_d)))
-        dt = _positive('dt', dt)
+        dt = number('dt', dt, 0, lo_open=True)
         if not self._started:
             self.ref.reset(z)
             self._started = True
@@ -324,9 +317,9 @@ class DepthPID:
         self.Kd_theta = number('Kd_theta', Kd_theta)
         if min(self.Kp_z, self.Ki_z, self.Kd_z, self.Kp_theta, self.Kd_theta) < 0.0:
             raise ValueError('PID gains must be >= 0')
-        self.theta_max = _positive('theta_max', theta_max)
-        self.delta_max = _positive('delta_max', delta_max)
-        self.int_band = _positive('int_band', int_band)
+        self.theta_max = number('theta_max', theta_max, 0, lo_open=True)
+        self.delta_max = number('delta_max', delta_max, 0, lo_open=True)
+        self.int_band = number('int_band', int_band, 0, lo_open=True)
         self.reset()
 
     def reset(self) -> None:
@@ -339,7 +332,7 @@ class DepthPID:
         z, theta, q, w, u, z_d = (number(n, v) for n, v in
                                   (('z', z), ('theta', theta), ('q', q), ('w', w), ('u', u),
                                    ('z_d', z_d)))
-        dt = _positive('dt', dt)
+        dt = number('dt', dt, 0, lo_open=True)
         e = z_d - z
         z_dot = w * math.cos(theta) - u * math.sin(theta)
         raw = self.Kp_z * e + self.Ki_z * self.integral - self.Kd_z * z_dot
