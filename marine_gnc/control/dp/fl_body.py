@@ -41,7 +41,7 @@ import numpy as np
 
 from marine_gnc.control.dp.base import _S, _vec3
 from marine_gnc.control.dp.fl_ned import ModelFeedbackLaw
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.kinematics import Rz
 from marine_gnc.params import ParamSpec, n_values
 
 #: ``fl_body.*``
@@ -197,21 +197,19 @@ class FLBodyLaw(ModelFeedbackLaw):
         return super().update(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind,
                               tau_ff)
 
-    def _hold(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot, R):
-        """nu_d, nu_d_dot of the position hold (module docstring)."""
-        e = eta - eta_d
-        e[2] = ssa(e[2])
-        acc = eta_d_ddot if self.feedforward else np.zeros(3)
+    def _hold(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot):
+        """R(psi), nu_d, nu_d_dot of the position hold (module docstring)."""
+        R, e, e_dot, acc = self._ned_tracking(eta, nu, eta_d, eta_d_dot, eta_d_ddot)
         nu_d = R.T @ (eta_d_dot - self.K_eta @ e)
-        nu_d_dot = -_S(nu[2]) @ nu_d + R.T @ (acc - self.K_eta @ (R @ nu - eta_d_dot))
-        return nu_d, nu_d_dot
+        nu_d_dot = -_S(nu[2]) @ nu_d + R.T @ (acc - self.K_eta @ e_dot)
+        return R, nu_d, nu_d_dot
 
     def _law(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff):
-        R = Rz(eta[2])
         command = self._command
         if command is None:
-            nu_d, nu_d_dot = self._hold(eta, nu, eta_d, eta_d_dot, eta_d_ddot, R)
+            R, nu_d, nu_d_dot = self._hold(eta, nu, eta_d, eta_d_dot, eta_d_ddot)
         else:
+            R = Rz(eta[2])
             nu_d, nu_d_dot = command
         nu_t = nu - nu_d
         acc = nu_d_dot if self.feedforward else np.zeros(3)
