@@ -68,7 +68,7 @@ from marine_gnc.control.heading.registry import (  # noqa: F401 (first: register
     make_heading_law)
 from marine_gnc.control.heading.base import (  # noqa: F401
     BUMPLESS_TIME, DELTA_MAX, DELTA_RATE_MAX, LIMIT_PARAMS, MODEL_PARAMS, HeadingLaw,
-    HeadingModel, build_law, number)
+    HeadingModel, number)
 from marine_gnc.control.heading.design import (  # noqa: F401
     AutopilotDesign, craft_actuators, fit_n3, heading_model)
 from marine_gnc.control.heading.lq import CRITERIA, steering_gains  # noqa: F401

@@ -288,8 +288,8 @@ class HeadingLaw:
         :class:`marine_gnc.control.heading.design.AutopilotDesign`, overridden by
         ``model.*``); ValueError with the reason when the design fails."""
         model = context.model(values)
-        return build_law(cls, model, values['delta_max'], values['delta_rate_max'],
-                         bumpless_time=values['bumpless_time'], **cls.gain_kwargs(values))
+        return _build_law(cls, model, values['delta_max'], values['delta_rate_max'],
+                          bumpless_time=values['bumpless_time'], **cls.gain_kwargs(values))
 
     def continue_from(self, previous) -> None:
         """Take over from the running law ``previous`` bumplessly (a live law switch): the
@@ -297,8 +297,8 @@ class HeadingLaw:
         self.bumpless(previous.delta)
 
 
-def build_law(cls: type, model: HeadingModel, delta_max: float,
-              delta_rate_max: float = math.inf, **params) -> HeadingLaw:
+def _build_law(cls: type, model: HeadingModel, delta_max: float,
+               delta_rate_max: float = math.inf, **params) -> HeadingLaw:
     """Heading law class ``cls`` on ``model`` from its design parameters (what
     :func:`marine_gnc.control.heading.registry.make_heading_law` and
     :meth:`HeadingLaw.from_params` build with).

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from marine_gnc.control.heading.base import HEADING_LAWS, HeadingLaw, HeadingModel, build_law
+from marine_gnc.control.heading.base import HEADING_LAWS, HeadingLaw, HeadingModel, _build_law
 from marine_gnc.control.heading.pid import HeadingPIDLaw
 from marine_gnc.control.heading.lq import HeadingLQLaw
 from marine_gnc.control.heading.fl import FeedbackLinearizationLaw
@@ -38,4 +38,4 @@ def make_heading_law(name: str, model: HeadingModel, delta_max: float,
     """
     if name not in LAWS:
         raise ValueError(f'unknown heading law {name!r}; one of {list(LAWS)}')
-    return build_law(HEADING_LAWS[name], model, delta_max, delta_rate_max, **params)
+    return _build_law(HEADING_LAWS[name], model, delta_max, delta_rate_max, **params)
