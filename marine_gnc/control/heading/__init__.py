@@ -28,7 +28,7 @@ Layout (one module per job; the arrows are the only imports inside the package):
 - :mod:`.speed`: the speed controllers :class:`SpeedPI` and
   :class:`SpeedFeedbackLinearization` (13.197)-(13.203).
 - :mod:`.design`: the design context :class:`AutopilotDesign`, :func:`heading_model`,
-  :func:`fit_n3` and :func:`craft_actuators`.
+  :func:`.design.fit_n3` and :func:`.design.craft_actuators`.
 
 Adding a heading law: its module (the class with ``name``, ``GAINS``, ``PARAMS``,
 ``@HEADING_LAWS.register``) and one import line in :mod:`.registry`.
@@ -54,22 +54,20 @@ from an :class:`AutopilotDesign`; :data:`LAWS` are those on a :class:`HeadingMod
 - ``sliding_mode``: SISO sliding mode on the nonlinear Nomoto model (13.568)-(13.584),
   ``sat`` or ``tanh`` boundary layer.
 - ``sliding_mode_eigen``: eigenvalue-decomposition sliding mode (13.585)-(13.612).
-- ``los_backstepping``: Theorem 13.2 on thrust and rudder (:class:`HeadingLosBacksteppingLaw`,
-  the :class:`marine_gnc.control.path_following.LosBackstepping` controller).
+- ``los_backstepping``: Theorem 13.2 on thrust and rudder
+  (:class:`.los_backstepping.HeadingLosBacksteppingLaw`, the
+  :class:`marine_gnc.control.path_following.LosBackstepping` controller).
 
 The model of the craft is a :class:`HeadingModel`: Nomoto's first-order nonlinear model
 T r_dot + n3 r^3 + n1 r = K delta (13.573) (K may be negative: the laws then flip the rudder
 sign) and, for the state-space laws, the linear sway-yaw model (13.99) with matrices A, b.
 """
 
+# The names used outside the package (the autopilot loop, tests, benches, doc/api.md,
+# doc/autopilot.md); everything else from its module.
 from marine_gnc.control.heading.registry import (  # noqa: F401 (first: registers the laws)
-    HEADING_LAWS, LAWS, FeedbackLinearizationLaw, HeadingBacksteppingLaw, HeadingLQLaw,
-    HeadingLosBacksteppingLaw, HeadingPIDLaw, SlidingModeEigenLaw, SlidingModeLaw,
-    make_heading_law)
-from marine_gnc.control.heading.base import (  # noqa: F401
-    BUMPLESS_TIME, DELTA_MAX, DELTA_RATE_MAX, LIMIT_PARAMS, MODEL_PARAMS, HeadingLaw,
-    HeadingModel, number)
-from marine_gnc.control.heading.design import (  # noqa: F401
-    AutopilotDesign, craft_actuators, fit_n3, heading_model)
+    HEADING_LAWS, LAWS, HeadingLQLaw, make_heading_law)
+from marine_gnc.control.heading.base import HeadingLaw, HeadingModel  # noqa: F401
+from marine_gnc.control.heading.design import AutopilotDesign, heading_model  # noqa: F401
 from marine_gnc.control.heading.lq import CRITERIA, steering_gains  # noqa: F401
 from marine_gnc.control.heading.speed import SpeedFeedbackLinearization, SpeedPI  # noqa: F401
