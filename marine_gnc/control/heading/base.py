@@ -17,35 +17,12 @@ import numpy as np
 
 from marine_gnc.kinematics import ssa
 from marine_gnc.params import ParamSpec, Registry
+from marine_gnc.validation import number  # noqa: F401 (the laws import it from here)
 
 #: The heading laws by name, in the order of the README table (the node's ``law`` choices):
 #: each law module registers its class with ``@HEADING_LAWS.register``;
 #: :mod:`marine_gnc.control.heading.registry` imports them in that order.
 HEADING_LAWS = Registry('heading')
-
-
-def number(name: str, x, lo: float | None = None, lo_open: bool = False,
-           allow_inf: bool = False) -> float:
-    """A finite float (or inf when allowed), checked against a lower bound.
-
-    The autopilot's own check (its refusal texts, ``<name> must be ...``, are part of the
-    node's behaviour; :mod:`marine_gnc.validation` words them differently).
-
-    Raises
-    ------
-    ValueError
-        Not a number, NaN, inf (unless ``allow_inf``) or below ``lo`` (at ``lo`` when
-        ``lo_open``), naming ``name``.
-    """
-    try:
-        x = float(x)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f'{name} must be a number, got {x!r}') from exc
-    if math.isnan(x) or (not allow_inf and not math.isfinite(x)):
-        raise ValueError(f'{name} must be finite, got {x}')
-    if lo is not None and (x <= lo if lo_open else x < lo):
-        raise ValueError(f'{name} must be {">" if lo_open else ">="} {lo}, got {x}')
-    return x
 
 
 # ----------------------------------------------------------------------------- model
@@ -311,8 +288,8 @@ class HeadingLaw:
         :class:`marine_gnc.control.heading.design.AutopilotDesign`, overridden by
         ``model.*``); ValueError with the reason when the design fails."""
         model = context.model(values)
-        return build_law(cls, model, values['delta_max'], values['delta_rate_max'],
-                         bumpless_time=values['bumpless_time'], **cls.gain_kwargs(values))
+        return _build_law(cls, model, values['delta_max'], values['delta_rate_max'],
+                          bumpless_time=values['bumpless_time'], **cls.gain_kwargs(values))
 
     def continue_from(self, previous) -> None:
         """Take over from the running law ``previous`` bumplessly (a live law switch): the
@@ -320,8 +297,8 @@ class HeadingLaw:
         self.bumpless(previous.delta)
 
 
-def build_law(cls: type, model: HeadingModel, delta_max: float,
-              delta_rate_max: float = math.inf, **params) -> HeadingLaw:
+def _build_law(cls: type, model: HeadingModel, delta_max: float,
+               delta_rate_max: float = math.inf, **params) -> HeadingLaw:
     """Heading law class ``cls`` on ``model`` from its design parameters (what
     :func:`marine_gnc.control.heading.registry.make_heading_law` and
     :meth:`HeadingLaw.from_params` build with).
