@@ -140,6 +140,20 @@ class ActuatorServo:
         self.T = np.array([s.time_constant for s in specs])
         self.u = np.clip(np.zeros(len(specs)), self.lo, self.hi)
 
+    @classmethod
+    def limits(cls, lo, hi, rate) -> 'ActuatorServo':
+        """A servo built from limits instead of actuator specs (``specs`` empty): magnitude
+        limits ``lo``, ``hi`` and rate limits ``rate`` (one or one per entry), no lag (T = 0),
+        at rest at 0 clipped to the limits, as :meth:`__init__` builds them from specs."""
+        servo = cls.__new__(cls)
+        servo.specs = ()
+        servo.lo = np.atleast_1d(np.asarray(lo, dtype=float))
+        servo.hi = np.atleast_1d(np.asarray(hi, dtype=float))
+        servo.rate = np.array(np.broadcast_to(np.asarray(rate, dtype=float), servo.hi.shape))
+        servo.T = np.zeros_like(servo.hi)
+        servo.u = np.clip(np.zeros_like(servo.hi), servo.lo, servo.hi)
+        return servo
+
     def step(self, cmd: np.ndarray, dt: float) -> np.ndarray:
         """Advance the actual values ``u`` by ``dt`` toward ``cmd``; return them."""
         cmd = np.clip(np.asarray(cmd, dtype=float), self.lo, self.hi)

@@ -4,7 +4,7 @@ runs and the figures.
 - :func:`simulate_linear`: the linear model (13.134) x_dot = A x + B u + E w with exact ZOH
   steps,
 - :func:`simulate_craft`: the nonlinear container ship (RK4), fins through their roll moment,
-- :class:`Servo`: the craft's servo model (rate and magnitude limits, no lag) for the linear
+- :func:`Servo`: the craft's servo model (rate and magnitude limits, no lag) for the linear
   model and the fins, which are no actuator of the craft; :class:`RollRecord`: the time series
   of a run.
 
@@ -24,19 +24,14 @@ from marine_gnc.models.craft import ActuatorServo, rk4
 from marine_gnc.validation import shaped_array
 
 
-class Servo(ActuatorServo):
+def Servo(u_max, rate_max) -> ActuatorServo:
     """Rate- and magnitude-limited servo without lag, limits +-``u_max``: the craft's servo
     model (:class:`~marine_gnc.models.craft.ActuatorServo`, which moves at most
-    rate_max * dt toward the clipped command) built from limits instead of actuator specs,
-    for the linear model and the fins, which are no actuator of the craft."""
-
-    def __init__(self, u_max, rate_max):
-        hi = np.atleast_1d(np.asarray(u_max, dtype=float))
-        self.specs = ()
-        self.lo, self.hi = -hi, hi
-        self.rate = np.broadcast_to(np.asarray(rate_max, dtype=float), hi.shape)
-        self.T = np.zeros_like(hi)
-        self.u = np.zeros_like(hi)
+    rate_max * dt toward the clipped command) built from limits instead of actuator specs
+    (:meth:`~marine_gnc.models.craft.ActuatorServo.limits`), for the linear model and the
+    fins, which are no actuator of the craft."""
+    hi = np.atleast_1d(np.asarray(u_max, dtype=float))
+    return ActuatorServo.limits(-hi, hi, rate_max)
 
 
 @dataclass
@@ -123,7 +118,7 @@ def simulate_craft(craft, controller: RollDampingController, disturbance, T_end:
     The craft's own ActuatorServo models the rudder; the shaft is held at the trim speed for
     U0. ``disturbance(t, eta, nu)`` is a body load (6,) (e.g. :class:`WaveRollMoment`).
     With ``fins`` the controller's second input is the fin angle; its moment is added to
-    the load (fins are no actuator of the craft model), through a :class:`Servo`.
+    the load (fins are no actuator of the craft model), through a :func:`Servo`.
     """
     from marine_gnc.models.linearize import trim
     from marine_gnc.models import container as cs
