@@ -25,7 +25,7 @@ from marine_gnc.allocation.thrust_allocation import (
 from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Status
 from marine_gnc.models.thrusters import ThrusterLayout
 from marine_gnc.models.vessel import VesselModel, load_vessel
-from marine_gnc.params import ParamSpec, check_values, defaults
+from marine_gnc.params import ParamSpec, check_values, defaults, n_values
 
 #: topic of the tau input (refusals are counted under it)
 CONTROL_TAU = 'control/tau'
@@ -33,17 +33,6 @@ CONTROL_TAU = 'control/tau'
 ALLOC_KEYS = ('weights', 'dof_weights', 'slack_weight', 'polygon_sides', 'solver')
 #: diagnostic levels of an ``actuators/health`` status that mean failed (ERROR, STALE)
 FAILED_LEVELS = (2, 3)
-
-
-def _positive_list(n: int | None):
-    """Validator: ``n`` positive values (n None: any length, empty allowed)."""
-    def check(v):
-        if n is not None and len(v) != n:
-            return f'needs {n} values, got {len(v)}'
-        if len(v) and min(v) <= 0:
-            return 'values must be positive'
-        return None
-    return check
 
 
 def _names_of(layout: ThrusterLayout):
@@ -69,9 +58,9 @@ def allocation_specs(layout: ThrusterLayout) -> list[ParamSpec]:
         ParamSpec('rate_limits', True, 'limit thrust rate and azimuth slew relative to the '
                   'previous command (qp)'),
         ParamSpec('weights', [1.0] * n, 'per-actuator cost weight on (thrust / max_thrust)^2',
-                  validator=_positive_list(n)),
+                  validator=n_values((n,), positive=True)),
         ParamSpec('dof_weights', [1.0, 1.0, 1.0], 'weights of the X, Y, N residual when tau '
-                  'is infeasible', validator=_positive_list(3)),
+                  'is infeasible', validator=n_values((3,), positive=True)),
         ParamSpec('slack_weight', 1e8, 'slack weight Q relative to the thrust cost',
                   lo=1.0, hi=1e10),
         ParamSpec('polygon_sides', 16, 'sides of the polygon inscribed in an azimuth thrust '
