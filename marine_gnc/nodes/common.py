@@ -36,7 +36,7 @@ from marine_gnc.config import ConfigError  # noqa: F401
 from marine_gnc.frames import (  # noqa: F401
     attitude_ned, bias_from_wrench, body_vector, covariance6, euler_of, finite,
     imu_attitude_rates, is_frd, is_ned, navsat_to_ned, odom_to_eta_nu, pose_to_eta,
-    quat_to_rotation, quat_xyzw, stamp_to_sec, world_position, wrench_to_tau)
+    quat_xyzw, stamp_to_sec, world_position, wrench_to_tau)
 from marine_gnc.loops.base import (  # noqa: F401
     CLOCK_MISMATCH, ClockCheck, FUTURE_STAMP_TOLERANCE, HoldOne, MAX_INPUT_RATE, rate_reason,
     Refused, StampGuard, Watchdog)
