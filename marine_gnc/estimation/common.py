@@ -196,9 +196,6 @@ class PositionWatch:
             'resets': c.resets,
         }
 
-    _finite = staticmethod(finite_array)
-    _scalar = staticmethod(finite_scalar)
-
     def _take_model(self, M, D, antenna) -> None:
         """Check the design model (:func:`design_model`) and keep M, D and the antenna's
         horizontal lever arm ``r_ant``."""
@@ -210,12 +207,12 @@ class PositionWatch:
         """``predict``'s inputs checked (ValueError, state unchanged); the clock ``time``
         advanced by dt. None when there is nothing to integrate (dt = 0, or not yet
         initialized), else (tau, dt, psi_meas)."""
-        tau = self._finite('tau', tau, (3,))
-        dt = self._scalar('dt', dt)
+        tau = finite_array('tau', tau, (3,))
+        dt = finite_scalar('dt', dt)
         if dt < 0:
             raise ValueError(f'dt: must be >= 0, got {dt}')
         if psi_meas is not None:
-            psi_meas = self._scalar('psi_meas', psi_meas)
+            psi_meas = finite_scalar('psi_meas', psi_meas)
         if dt == 0.0:
             return None
         self.time += dt

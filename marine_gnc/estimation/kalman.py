@@ -64,7 +64,7 @@ from scipy.stats import chi2
 from marine_gnc.estimation.common import (cached, MeasurementCounters, PositionWatch,
                                           rot2_split, scaled_expm, scaled_van_loan)
 from marine_gnc.kinematics import ssa
-from marine_gnc.validation import vec3
+from marine_gnc.validation import finite_array, finite_scalar, vec3
 
 #: Index slices of the state vector.
 XI1 = slice(0, 3)
@@ -350,7 +350,7 @@ class DPKalmanFilter(PositionWatch):
     # ------------------------------------------------------------------ steps
     def initialize(self, eta) -> None:
         """Start the filter at eta = [N, E, psi] (LF), zero WF, velocity and bias, P = P0."""
-        eta = self._finite('eta', eta, (3,))
+        eta = finite_array('eta', eta, (3,))
         x = np.zeros(NX)
         x[ETA] = eta
         x[8] = ssa(eta[2])
@@ -473,7 +473,7 @@ class DPKalmanFilter(PositionWatch):
         Returns False (and counts nothing) before the filter is initialized, False when gated
         out, True when accepted.
         """
-        psi = self._scalar('psi', psi)
+        psi = finite_scalar('psi', psi)
         if not self.initialized:
             return False
         return self._gated_update('heading', np.array([psi]), _HDG_H, self._R_hdg, wrap=True)

@@ -70,7 +70,7 @@ from marine_gnc.estimation.common import (cached, MeasurementCounters, PositionW
                                           scaled_expm)
 from marine_gnc.estimation.kalman import BIAS, ETA, NU, NX, wave_model, XI2
 from marine_gnc.kinematics import Rz, ssa
-from marine_gnc.validation import vec3
+from marine_gnc.validation import finite_array, finite_scalar, vec3
 
 
 _vec3 = vec3
@@ -304,7 +304,7 @@ class PassiveObserver(PositionWatch):
     # ------------------------------------------------------------------ steps
     def initialize(self, eta) -> None:
         """Start at eta (LF) with zero WF motion, velocity and bias; eta is also held as y."""
-        eta = self._finite('eta', eta, (3,))
+        eta = finite_array('eta', eta, (3,))
         self.x_ = np.zeros(NX)
         self.x_[ETA] = eta
         self.x_[8] = ssa(eta[2])
@@ -398,7 +398,7 @@ class PassiveObserver(PositionWatch):
 
     def update_heading(self, psi: float) -> bool:
         """Store a heading measurement (rad); False before initialization or when gated out."""
-        psi = self._scalar('psi', psi)
+        psi = finite_scalar('psi', psi)
         if not self.initialized:
             return False
         x = self.x_
