@@ -194,10 +194,6 @@ class KalmanObserver(c.GncNode):
         self.pub_bias.publish(bias)
         self.pub_wave.publish(c.make_pose(e.eta_w, stamp))
 
-    def diagnostic_status(self):
-        st = self.loop.status(self.now_sec())
-        return bytes([st.level]), st.message, st.values
-
 
 def main(args=None) -> int:
     """Entry point of ``ros2 run marine_gnc kalman_observer``."""
