@@ -21,7 +21,7 @@ import numpy as np
 
 from marine_gnc.config import ConfigError
 from marine_gnc.guidance.los import METHODS, SWITCHING, LosGuidance, LosOutput, clean_route
-from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Refused, Status
+from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Refused, refused, Status
 from marine_gnc.params import ParamSpec
 
 #: input topics (the names the refusal counters use)
@@ -260,16 +260,13 @@ class GuidanceLoop(Loop):
         if any(k in values for k in GUIDANCE_KEYS):
             v = {k: self.values[k] for k in GUIDANCE_KEYS}
             v.update({k: values[k] for k in GUIDANCE_KEYS if k in values})
-            try:
-                build_guidance(v)
-            except ValueError as exc:
-                return f'guidance refused: {exc}'
+            reason = refused('guidance', lambda: build_guidance(v))
+            if reason is not None:
+                return reason
         wp = waypoints_param(values.get('waypoints'))
         if wp is not None:
-            try:
-                clean_route(wp, start=[0.0, 0.0] if self.values['approach_first'] else None)
-            except ValueError as exc:
-                return f'route refused: {exc}'
+            start = [0.0, 0.0] if self.values['approach_first'] else None
+            return refused('route', lambda: clean_route(wp, start=start))
         return None
 
     def apply(self, values: dict, now: float | None = None) -> GuidanceOutput | None:
