@@ -284,9 +284,10 @@ def force_lq(A, M, T, K, Q, R_f, C=C_RRD) -> ForceDesign:
         if np.asarray(K).ndim < 2 else shaped_array('K', K, (r, r))
     if np.linalg.matrix_rank(Km) < r:
         raise ValueError('K must be invertible (nonzero force coefficients)')
-    if np.linalg.matrix_rank(T) < 3:
+    rank = np.linalg.matrix_rank(T)
+    if rank < 3:
         raise ValueError(f'T must have full row rank 3 (the craft must be fully actuated, '
-                         f'r >= n), rank is {np.linalg.matrix_rank(T)}')
+                         f'r >= n), rank is {rank}')
     Tp = generalized_inverse(T, Rf)
     R_tau = Tp.T @ Rf @ Tp
     B_tau = np.vstack((np.linalg.inv(M), np.zeros((2, 3))))
