@@ -279,8 +279,8 @@ def test_the_simulator_sends_the_newest_best_effort_message_again(domain_id):
         probe.listen(Imu, c.IMU, c.SENSOR_QOS)
         probe.listen(NavSatFix, c.GNSS, c.SENSOR_QOS)
         assert probe.spin_until(lambda: sim.pub_imu.get_subscription_count() > 0, 10.0)
-        assert {'/imu/data', '/gnss/fix'} <= set(sim._best_effort())
-        assert '/ground_truth/odom' not in sim._best_effort()    # reliable: never resent
+        assert {'/imu/data', '/gnss/fix'} <= set(sim.lockstep.best_effort())
+        assert '/ground_truth/odom' not in sim.lockstep.best_effort()    # reliable: never resent
 
         def period():
             step = sim.loop.step()
@@ -294,7 +294,7 @@ def test_the_simulator_sends_the_newest_best_effort_message_again(domain_id):
         probe.msgs[c.IMU].clear()
         period()
         assert probe.spin_until(lambda: probe.msgs[c.IMU], 5.0)
-        sim._resend(['/imu/data'], Verdict('wait', '', ('/kalman_observer',)))
+        sim.lockstep.resend(['/imu/data'], Verdict('wait', '', ('/kalman_observer',)))
         assert probe.spin_until(lambda: len(probe.msgs[c.IMU]) >= 2, 5.0)
         first, again = probe.msgs[c.IMU][:2]
         assert again.header.stamp == first.header.stamp

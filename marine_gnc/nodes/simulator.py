@@ -328,12 +328,6 @@ class Simulator(c.GncNode):
         return level, message, values
 
     # ------------------------------------------------------------------ lockstep
-    def _best_effort(self) -> list[str]:
-        return self.lockstep.best_effort()
-
-    def _resend(self, topics: list[str], verdict) -> None:
-        self.lockstep.resend(topics, verdict)
-
     #: wall seconds the lockstep start waits after the loop is on the graph, for the data
     #: paths to match, when the loop has nodes that do not report (not marine_gnc nodes;
     #: the composed scenario runner sets it shorter: every endpoint is in its process)
