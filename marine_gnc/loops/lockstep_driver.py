@@ -395,8 +395,9 @@ class Pacer:
     stall on the old baseline nor freeze.
     """
 
-    def __init__(self, policy: LockstepPolicy | None = None):
-        self.policy = policy or LockstepPolicy()
+    def __init__(self, rtf_window: float = LockstepPolicy.rtf_window):
+        #: the window (wall s) of the achieved factor (:attr:`LockstepPolicy.rtf_window`)
+        self.rtf_window = rtf_window
         self.reset = True
         self.wall0 = self.sim0 = 0.0
         self.rtf_wall = self.rtf_sim = 0.0
@@ -425,7 +426,7 @@ class Pacer:
     def achieved(self, now: float, t: float) -> float | None:
         """The real-time factor achieved over the last :attr:`LockstepPolicy.rtf_window`
         wall seconds, once per window (else None)."""
-        if now - self.rtf_wall < self.policy.rtf_window:
+        if now - self.rtf_wall < self.rtf_window:
             return None
         rtf = (t - self.rtf_sim) / (now - self.rtf_wall)
         self.rtf_wall, self.rtf_sim = now, t

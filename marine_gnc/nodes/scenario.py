@@ -27,6 +27,7 @@ in its own simulated time (:mod:`marine_gnc.runs.use_cases`).
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 import os
 from pathlib import Path
@@ -536,7 +537,8 @@ def _run_composed(node: Collector, ex: IntraProcess, others: list, built: list, 
         ex.add_node(n)
     ex.connect()
     sim = built[-1]
-    sim.match_wait = 0.1        # every endpoint of the loop is in this process
+    # every endpoint of the loop is in this process
+    sim.lockstep.driver.policy = replace(sim.lockstep.policy, match_wait=0.1)
     sc = node.sc
     state = {'next_report': 0.0, 'broke': ''}
 

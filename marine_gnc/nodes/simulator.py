@@ -61,7 +61,6 @@ moment, say), and ``wave_hs`` > 0 adds a wave-induced roll moment from a spectru
 
 from __future__ import annotations
 
-from dataclasses import replace
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -146,7 +145,7 @@ class Simulator(c.GncNode):
         self.monitor = self.lockstep.monitor
         #: this vessel's report topic (``<namespace>/lockstep/report``)
         self.report_topic = self.lockstep.report_topic
-        self.pacer = Pacer(self.lockstep.policy)
+        self.pacer = Pacer(self.lockstep.policy.rtf_window)
         # lockstep_timeout counts only when given (params file, -p, or set live)
         self._timeout_opt_in = 'lockstep_timeout' in self._parameter_overrides
         self._run: dict = {}
@@ -327,18 +326,6 @@ class Simulator(c.GncNode):
             level, message = _LEVELS[state[0]], state[1]
         return level, message, values
 
-    # ------------------------------------------------------------------ lockstep
-    #: wall seconds the lockstep start waits after the loop is on the graph, for the data
-    #: paths to match, when the loop has nodes that do not report (not marine_gnc nodes;
-    #: the composed scenario runner sets it shorter: every endpoint is in its process)
-    @property
-    def match_wait(self) -> float:
-        return self.lockstep.policy.match_wait
-
-    @match_wait.setter
-    def match_wait(self, value: float) -> None:
-        self.lockstep.driver.policy = replace(self.lockstep.policy, match_wait=float(value))
-
     # ------------------------------------------------------------------ main loop
     def _running(self) -> bool:
         return c.running(self.context)
@@ -366,7 +353,8 @@ class Simulator(c.GncNode):
             if run['paused']:
                 if run['publish_clock']:
                     self.pub_clock.publish(Clock(clock=c.sec_to_stamp(loop.t)))
-                spin_until(ex, self._running, time.monotonic() + pacer.policy.paused_poll)
+                spin_until(ex, self._running,
+                           time.monotonic() + self.lockstep.policy.paused_poll)
                 pacer.reset = True
                 continue
             lockstep = run['lockstep']
