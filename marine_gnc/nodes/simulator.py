@@ -142,9 +142,6 @@ class Simulator(c.GncNode):
             self.create_timer(1.0, self.publish_health)
         # lockstep: the waves, the loop's progress and liveliness, the waits' decisions
         self.lockstep = SimLockstep(self)
-        self.monitor = self.lockstep.monitor
-        #: this vessel's report topic (``<namespace>/lockstep/report``)
-        self.report_topic = self.lockstep.report_topic
         self.pacer = Pacer(self.lockstep.policy.rtf_window)
         # lockstep_timeout counts only when given (params file, -p, or set live)
         self._timeout_opt_in = 'lockstep_timeout' in self._parameter_overrides
@@ -320,7 +317,7 @@ class Simulator(c.GncNode):
         level, message, values = _LEVELS[st.level], st.message, dict(st.values)
         driver, state = self.lockstep.driver, self.lockstep.state
         values['lockstep_quiet_periods'] = driver.quiet_periods
-        values['lockstep_resent'] = self.monitor.resent
+        values['lockstep_resent'] = self.lockstep.monitor.resent
         values['lockstep_dropped_periods'] = driver.dropped_periods
         if state is not None and state[0] >= st.level:
             level, message = _LEVELS[state[0]], state[1]
