@@ -168,9 +168,6 @@ class SimLockstep:
             yield fq, kind
 
     # ------------------------------------------------------------------ the waits
-    def _running(self) -> bool:
-        return c.running(self.node.context)
-
     def wait_for_loop(self, ex: StepExecutor) -> None:
         """Lockstep: hold time at zero until the loop is on the graph (a sensor subscriber
         and an actuator publisher) and, for marine_gnc nodes, every node has answered and
@@ -178,19 +175,19 @@ class SimLockstep:
         discovery does not cost the first periods (:meth:`LockstepDriver.start_tick`)."""
         d = self.driver
         d.start_hold(time.monotonic())
-        while (self._running() and self.node._run['lockstep']
+        while (self.node._running() and self.node._run['lockstep']
                and d.holding(time.monotonic())):
             dec = d.start_tick(self)
             if dec.text:
                 self.node.get_logger().warning(dec.text)
             if dec.action is Action.STEP:
                 if dec.outcome == 'match':
-                    spin_until(ex, self._running, time.monotonic() + self.policy.match_wait)
+                    spin_until(ex, self.node._running, time.monotonic() + self.policy.match_wait)
                 return
             if dec.action is Action.ASK:
                 self.start_wave()
-            spin_until(ex, self._running, time.monotonic() + self.policy.spin_slice)
-        if self._running() and self.node._run['lockstep']:
+            spin_until(ex, self.node._running, time.monotonic() + self.policy.spin_slice)
+        if self.node._running() and self.node._run['lockstep']:
             self.node.get_logger().warning(d.start_anyway(self))
 
     def await_command(self, ex: StepExecutor, t_out: float, timeout: float) -> str:
@@ -206,7 +203,7 @@ class SimLockstep:
             while True:
                 if not loop.command_due(t_out):
                     return 'command'
-                if not self._running():
+                if not self.node._running():
                     return 'stop'
                 dec = d.tick(time.monotonic(), self)
                 if dec.gone:
