@@ -73,12 +73,18 @@ class LockstepPolicy:
     #: the start waits this long for the data paths when the loop has nodes that do not
     #: report (not marine_gnc nodes; a composed process sets it shorter: every endpoint is
     #: in it); such a node (and one on the graph that does not write reports) gets
-    #: ``min(outside_grace, match_wait)`` on the graph first
+    #: :attr:`outside_wait` on the graph first
     match_wait: float = 1.5
     outside_grace: float = 1.0
     #: pacing: the poll while paused, and the window of the achieved real-time factor
     paused_poll: float = 0.05
     rtf_window: float = 1.0
+
+    @property
+    def outside_wait(self) -> float:
+        """``min(outside_grace, match_wait)``: how long the start waits for a node on the
+        graph that writes no reports (a composed process's short ``match_wait`` caps it)."""
+        return min(self.outside_grace, self.match_wait)
 
 
 class Action(enum.Enum):
@@ -321,7 +327,7 @@ class LockstepDriver:
             self.start_end = self.clock() + p.start_hold
         outside = graph.outside()
         now = self.clock()
-        grace = min(p.outside_grace, p.match_wait)
+        grace = p.outside_wait
         if outside and all(now - self.seen.setdefault(n, now) >= grace for n in outside):
             # a command publisher that does not report (a driver, a test probe): let the
             # data paths of both directions match too
@@ -342,7 +348,7 @@ class LockstepDriver:
         """Lockstep start: True once the loop is known and its data paths are up.
 
         Every node on the graph has answered the current wave, or has been on the graph for
-        ``min(outside_grace, match_wait)`` without a report writer or ``/diagnostics`` (the
+        :attr:`LockstepPolicy.outside_wait` without a report writer or ``/diagnostics`` (the
         scenario runner, a tool, a test probe: not a marine_gnc node), or is a marine_gnc
         node of another namespace that does not write this vessel's reports (another
         vessel, in lockstep with its own simulator); and every data path of the loop is
@@ -360,7 +366,7 @@ class LockstepDriver:
         if not mon.closed(graph.sent, graph.feedback()):
             return False
         now = self.clock()
-        grace = min(self.policy.outside_grace, self.policy.match_wait)
+        grace = self.policy.outside_wait
         for fq, kind in graph.nodes():
             if fq in mon.answers:
                 continue
