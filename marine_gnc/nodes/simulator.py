@@ -238,9 +238,11 @@ class Simulator(c.GncNode):
     def publish_measurements(self, out: PeriodOutput) -> None:
         """Sensors and ground truth of one control period.
 
-        A message nobody subscribes to is not built (wind, ground truth and WF motion have
-        no subscriber in a loop without a recorder; building and converting them was a
-        tenth of the period's shell time): the count is the matched readers'.
+        Ground truth is published every period, read or not (its transient-local history
+        is what a reader matching late gets). Wind and WF motion nobody subscribes to are
+        not built (they have no subscriber in a loop without a recorder; building and
+        converting them was a tenth of the period's shell time): the count is the matched
+        readers'.
         """
         m = out.meas
         stamp = c.sec_to_stamp(out.t)
