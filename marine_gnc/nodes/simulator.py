@@ -61,7 +61,6 @@ moment, say), and ``wave_hs`` > 0 adds a wave-induced roll moment from a spectru
 
 from __future__ import annotations
 
-from dataclasses import replace
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -143,10 +142,7 @@ class Simulator(c.GncNode):
             self.create_timer(1.0, self.publish_health)
         # lockstep: the waves, the loop's progress and liveliness, the waits' decisions
         self.lockstep = SimLockstep(self)
-        self.monitor = self.lockstep.monitor
-        #: this vessel's report topic (``<namespace>/lockstep/report``)
-        self.report_topic = self.lockstep.report_topic
-        self.pacer = Pacer(self.lockstep.policy)
+        self.pacer = Pacer(self.lockstep.policy.rtf_window)
         # lockstep_timeout counts only when given (params file, -p, or set live)
         self._timeout_opt_in = 'lockstep_timeout' in self._parameter_overrides
         self._run: dict = {}
@@ -242,9 +238,11 @@ class Simulator(c.GncNode):
     def publish_measurements(self, out: PeriodOutput) -> None:
         """Sensors and ground truth of one control period.
 
-        A message nobody subscribes to is not built (wind, ground truth and WF motion have
-        no subscriber in a loop without a recorder; building and converting them was a
-        tenth of the period's shell time): the count is the matched readers'.
+        Ground truth is published every period, read or not (its transient-local history
+        is what a reader matching late gets). Wind and WF motion nobody subscribes to are
+        not built (they have no subscriber in a loop without a recorder; building and
+        converting them was a tenth of the period's shell time): the count is the matched
+        readers'.
         """
         m = out.meas
         stamp = c.sec_to_stamp(out.t)
@@ -321,29 +319,11 @@ class Simulator(c.GncNode):
         level, message, values = _LEVELS[st.level], st.message, dict(st.values)
         driver, state = self.lockstep.driver, self.lockstep.state
         values['lockstep_quiet_periods'] = driver.quiet_periods
-        values['lockstep_resent'] = self.monitor.resent
+        values['lockstep_resent'] = self.lockstep.monitor.resent
         values['lockstep_dropped_periods'] = driver.dropped_periods
         if state is not None and state[0] >= st.level:
             level, message = _LEVELS[state[0]], state[1]
         return level, message, values
-
-    # ------------------------------------------------------------------ lockstep
-    def _best_effort(self) -> list[str]:
-        return self.lockstep.best_effort()
-
-    def _resend(self, topics: list[str], verdict) -> None:
-        self.lockstep.resend(topics, verdict)
-
-    #: wall seconds the lockstep start waits after the loop is on the graph, for the data
-    #: paths to match, when the loop has nodes that do not report (not marine_gnc nodes;
-    #: the composed scenario runner sets it shorter: every endpoint is in its process)
-    @property
-    def match_wait(self) -> float:
-        return self.lockstep.policy.match_wait
-
-    @match_wait.setter
-    def match_wait(self, value: float) -> None:
-        self.lockstep.driver.policy = replace(self.lockstep.policy, match_wait=float(value))
 
     # ------------------------------------------------------------------ main loop
     def _running(self) -> bool:
@@ -372,7 +352,8 @@ class Simulator(c.GncNode):
             if run['paused']:
                 if run['publish_clock']:
                     self.pub_clock.publish(Clock(clock=c.sec_to_stamp(loop.t)))
-                spin_until(ex, self._running, time.monotonic() + pacer.policy.paused_poll)
+                spin_until(ex, self._running,
+                           time.monotonic() + self.lockstep.policy.paused_poll)
                 pacer.reset = True
                 continue
             lockstep = run['lockstep']
