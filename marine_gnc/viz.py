@@ -41,25 +41,15 @@ from marine_gnc.guidance.los import Route, clean_route
 from marine_gnc.kinematics import R2, ssa
 from marine_gnc.loops.base import OK, WARN, Loop, Status
 from marine_gnc.models.thrusters import ThrusterLayout
+from marine_gnc.names import (  # noqa: F401 - viz.MARKERS, viz.MARKERS_ENU for the node
+    ACTIVE_LEG, ACTUATOR_COMMAND, ALONG_TRACK_ERROR, AUTOPILOT_HEADING, CROSS_TRACK_ERROR,
+    DP_SETPOINT, GT_ODOM, LOS_POINT, MARKERS, MARKERS_ENU, STATE_ODOM, WAYPOINTS)
 from marine_gnc.params import ParamSpec, check_values
 
 # --------------------------------------------------------------------------- topics
-#: inputs (relative names, remappable)
-STATE_ODOM = 'state/odom'
-GT_ODOM = 'ground_truth/odom'
-DP_SETPOINT = 'dp/setpoint'
-WAYPOINTS = 'guidance/waypoints'
-ACTIVE_LEG = 'guidance/active_leg'
-ALONG_TRACK_ERROR = 'guidance/along_track_error'
-CROSS_TRACK_ERROR = 'guidance/cross_track_error'
-AUTOPILOT_HEADING = 'autopilot/heading'
-ACTUATOR_COMMAND = 'actuators/command'
-#: a LOS point published by a guidance node (geometry_msgs/PointStamped); used instead of
-#: the derived one while fresh
-LOS_POINT = 'guidance/los_point'
-#: outputs (visualization_msgs/MarkerArray)
-MARKERS = 'visualization/markers'
-MARKERS_ENU = 'visualization/markers_enu'
+# From marine_gnc.names: the inputs (relative names, remappable); LOS_POINT, a LOS point of a
+# guidance node (geometry_msgs/PointStamped), is used instead of the derived one while fresh;
+# the node publishes on MARKERS and MARKERS_ENU (visualization_msgs/MarkerArray).
 
 #: the guidance scalars the LOS construction needs (all four from one guidance step)
 GUIDANCE = (ACTIVE_LEG, ALONG_TRACK_ERROR, CROSS_TRACK_ERROR, AUTOPILOT_HEADING)

@@ -29,14 +29,10 @@ from marine_gnc.control.reference import AutopilotReference
 from marine_gnc.kinematics import ssa
 from marine_gnc.loops.base import (OK, WARN, input_status, Loop, refused, Status,
                                    try_designs)
-from marine_gnc.params import ParamSpec, check_values, defaults
-
 #: input topics (the names the refusal counters use)
-IMU = 'imu/data'
-STATE_ODOM = 'state/odom'
-AUTOPILOT_HEADING = 'autopilot/heading'
-AUTOPILOT_SPEED = 'autopilot/speed'
-AUTOPILOT_DEPTH = 'autopilot/depth'
+from marine_gnc.names import (AUTOPILOT_DEPTH, AUTOPILOT_HEADING, AUTOPILOT_SPEED, IMU,
+                              STATE_ODOM)
+from marine_gnc.params import ParamSpec, check_values, defaults
 
 #: step assumed for the first IMU message (no previous stamp), s
 FIRST_DT = 0.1
@@ -659,7 +655,7 @@ class AutopilotLoop(Loop):
                 values['depth'] = f'{self.z:.2f}'
         if self.last_error:
             values['last_error'] = self.last_error
-        status = input_status(values, 'imu/data', self.imu_received, now, self.enabled,
+        status = input_status(values, IMU, self.imu_received, now, self.enabled,
                               self.stale, float(self.values['state_timeout']), 'imu_age',
                               'rudder amidships')
         if status is not None:

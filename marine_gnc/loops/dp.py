@@ -45,17 +45,15 @@ from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.kinematics import ssa
 from marine_gnc.loops.base import (ERROR, OK, WARN, HoldOne, input_status, Loop, refused,
                                    Status, try_designs)
+#: input names (the node's topics), for refusal counters
+from marine_gnc.names import DP_SETPOINT as SETPOINT, STATE_ODOM as STATE
+from marine_gnc.names import DP_VELOCITY_SETPOINT as VELOCITY_SETPOINT
 from marine_gnc.params import ParamSpec, n_values
 
 #: step assumed for the first state message (no previous stamp), s
 FIRST_DT = 0.1
 #: a setpoint stamped up to this far (s) ahead of the latest state is scheduled, not applied
 MAX_SCHEDULE = 600.0
-
-#: input names (the node's topics), for refusal counters
-STATE = 'state/odom'
-SETPOINT = 'dp/setpoint'
-VELOCITY_SETPOINT = 'dp/velocity_setpoint'
 
 #: on the way back after a state outage the reference waits for a vessel that lags it by
 #: more than this (m): it restarts at rest where the vessel is (see DPControlLoop._govern)
@@ -728,7 +726,7 @@ class DPControlLoop(Loop):
         diagnostics = getattr(self.law, 'diagnostics', None)
         if diagnostics is not None:
             values.update(diagnostics())
-        status = input_status(values, 'state/odom', self.state_received, now, self.enabled,
+        status = input_status(values, STATE, self.state_received, now, self.enabled,
                               self.stale, self.state_timeout, 'state_age', 'zero tau')
         if status is not None:
             return status

@@ -22,11 +22,9 @@ import numpy as np
 from marine_gnc.config import ConfigError
 from marine_gnc.guidance.los import METHODS, SWITCHING, LosGuidance, LosOutput, clean_route
 from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Refused, Status
-from marine_gnc.params import ParamSpec
-
 #: input topics (the names the refusal counters use)
-STATE_ODOM = 'state/odom'
-WAYPOINTS = 'guidance/waypoints'
+from marine_gnc.names import STATE_ODOM, WAYPOINTS
+from marine_gnc.params import ParamSpec
 
 #: parameters of the steering law (a change re-configures it)
 GUIDANCE_KEYS = ('method', 'lookahead', 'enclosure_radius', 'acceptance_radius', 'switching',

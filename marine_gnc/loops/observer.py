@@ -43,13 +43,9 @@ from marine_gnc.estimation.signal_checks import FrozenSignal
 from marine_gnc.frames import finite as _finite
 from marine_gnc.kinematics import Rz, ssa
 from marine_gnc.loops.base import HoldOne, Loop, OK, Refused, Status, WARN, Watchdog
-from marine_gnc.params import check_values, defaults, ParamSpec, Registry
-
 #: input names (the node's topic names)
-GNSS = 'gnss/fix'
-IMU = 'imu/data'
-CONTROL_TAU = 'control/tau'
-ACHIEVED_TAU = 'allocation/achieved_tau'
+from marine_gnc.names import ACHIEVED_TAU, CONTROL_TAU, GNSS, IMU
+from marine_gnc.params import check_values, defaults, ParamSpec, Registry
 
 #: fixes buffered ahead of the IMU ticks at most (the oldest is dropped, counted)
 GNSS_BUFFER = 10

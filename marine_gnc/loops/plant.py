@@ -32,13 +32,11 @@ from marine_gnc.loops.datum import (  # noqa: F401
     DATUM_DEG, DATUM_SPECS, datum_followers, datum_radians, resolve_datum)
 from marine_gnc.models.craft import Craft, load_craft
 from marine_gnc.models.vessel import load_vessel, VesselModel
+#: input topics (refusals are counted under them)
+from marine_gnc.names import ACTUATOR_COMMAND, TAU_IDEAL
 from marine_gnc.params import ParamSpec, check_values, defaults, ordered_windows
 from marine_gnc.sim.craft import ConstantLoad, CraftMeasurements, CraftPlant
 from marine_gnc.sim.vessel import EnvironmentSettings, Measurements, Plant
-
-#: input topics (refusals are counted under them)
-ACTUATOR_COMMAND = 'actuators/command'
-TAU_IDEAL = 'sim/tau_ideal'
 
 _ENV_DEFAULTS = EnvironmentSettings()
 #: environment parameters of a DP vessel: (description, lo, hi)

@@ -22,11 +22,9 @@ import numpy as np
 from marine_gnc.control import rrd
 from marine_gnc.kinematics import ssa
 from marine_gnc.loops.base import OK, WARN, Loop, Refused, Status
-from marine_gnc.params import ParamSpec
-
 #: input topics (the names the refusal counters use)
-IMU = 'imu/data'
-AUTOPILOT_HEADING = 'autopilot/heading'
+from marine_gnc.names import AUTOPILOT_HEADING, IMU
+from marine_gnc.params import ParamSpec
 
 #: parameters of the design (a change re-designs the controller)
 DESIGN_KEYS = ('law', 'mode', 'design_model', 'U0', 'Q', 'R', 'pole.omega_roll',

@@ -84,8 +84,8 @@ from marine_gnc.nodes.stepping import spin_until, step_executor, StepExecutor
 
 __all__ = ['ACTUATOR_STATE', 'Simulator', 'is_craft_vessel', 'main']
 
-#: Actual actuator positions of a craft (what servo drivers report).
-ACTUATOR_STATE = 'actuators/state'
+# ACTUATOR_STATE: actual actuator positions of a craft (what servo drivers report)
+from marine_gnc.names import ACTUATOR_STATE
 _LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR,
            3: DiagnosticStatus.STALE}
 
