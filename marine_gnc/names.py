@@ -77,7 +77,11 @@ BASE_FRD = 'base_link_frd'
 IMU_FRD = 'imu_link_frd'
 GNSS_LINK = 'gnss_link'
 
-#: Default local datum (Trondheimsfjorden), radians: the origin of ``map_ned`` that the
-#: simulator and the observers share.
-DEFAULT_DATUM_LAT = math.radians(63.4400)
-DEFAULT_DATUM_LON = math.radians(10.4000)
+#: Default local datum (Trondheimsfjorden): the origin of ``map_ned`` that the simulator and
+#: the observers share, in degrees as NavSatFix gives positions (the one place it is written;
+#: :mod:`marine_gnc.loops.datum`, :mod:`marine_gnc.runs.analysis` and
+#: :mod:`marine_gnc.runs.dp_stack` derive theirs from it).
+DEFAULT_DATUM_DEG = (63.4400, 10.4000)
+#: The default datum in radians (the deprecated ``datum_lat``/``datum_lon`` parameters).
+DEFAULT_DATUM_LAT = math.radians(DEFAULT_DATUM_DEG[0])
+DEFAULT_DATUM_LON = math.radians(DEFAULT_DATUM_DEG[1])

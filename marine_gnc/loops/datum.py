@@ -11,19 +11,21 @@ from __future__ import annotations
 
 import math
 
+#: default datum of map_ned (Trondheimsfjorden), degrees as NavSatFix gives them, and the
+#: same in radians
+from marine_gnc.names import (DEFAULT_DATUM_DEG as DATUM_DEG, DEFAULT_DATUM_LAT,
+                              DEFAULT_DATUM_LON)
 from marine_gnc.params import ParamSpec
 
-#: default datum of map_ned (Trondheimsfjorden), degrees as NavSatFix gives them
-DATUM_DEG = (63.4400, 10.4000)
 #: the datum parameters: degrees (NavSatFix's unit) and the deprecated radians, kept equal
 DATUM_SPECS = (
     ParamSpec('datum_lat_deg', DATUM_DEG[0], 'latitude of the map_ned origin (deg, as '
               'NavSatFix)', 'deg', lo=-90.0, hi=90.0),
     ParamSpec('datum_lon_deg', DATUM_DEG[1], 'longitude of the map_ned origin (deg, as '
               'NavSatFix)', 'deg', lo=-180.0, hi=180.0),
-    ParamSpec('datum_lat', math.radians(DATUM_DEG[0]), 'deprecated: datum_lat_deg in rad '
+    ParamSpec('datum_lat', DEFAULT_DATUM_LAT, 'deprecated: datum_lat_deg in rad '
               '(set either, the other follows)', 'rad', lo=-1.57, hi=1.57),
-    ParamSpec('datum_lon', math.radians(DATUM_DEG[1]), 'deprecated: datum_lon_deg in rad '
+    ParamSpec('datum_lon', DEFAULT_DATUM_LON, 'deprecated: datum_lon_deg in rad '
               '(set either, the other follows)', 'rad', lo=-math.pi, hi=math.pi),
 )
 _DATUM_PAIRS = (('datum_lat_deg', 'datum_lat'), ('datum_lon_deg', 'datum_lon'))

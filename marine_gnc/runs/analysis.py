@@ -28,15 +28,15 @@ from marine_gnc.metrics import dp as metrics
 from marine_gnc.bags import BagReader
 from marine_gnc.frames import navsat_to_ned, odom_eta, stamp_to_sec
 from marine_gnc.kinematics import Rz, quat_to_euler, ssa
-from marine_gnc.names import (  # noqa: F401 - analysis.GNSS, ... for its users
-    ACTUATOR_COMMAND, AUTOPILOT_HEADING, CROSS_TRACK_ERROR, DP_SETPOINT, GNSS, GT_ODOM, IMU,
-    STATE_ODOM, WAYPOINTS)
+from marine_gnc.names import (
+    ACTUATOR_COMMAND, AUTOPILOT_HEADING, CROSS_TRACK_ERROR, DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON,
+    DP_SETPOINT, GNSS, GT_ODOM, IMU, STATE_ODOM, WAYPOINTS)
 from marine_gnc.runs.scenario import Record, evaluate, plot
 
 RUN_INFO_KEY = 'marine_gnc.run_info'
 
-#: Default local datum (Trondheimsfjorden, radians), as marine_gnc.nodes.common.
-DEFAULT_DATUM = (math.radians(63.4400), math.radians(10.4000))
+#: Default local datum (Trondheimsfjorden, radians), from marine_gnc.names.
+DEFAULT_DATUM = (DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON)
 #: Keys of a run's ``criteria`` that configure the evaluation rather than judge it.
 CRITERIA_SETTINGS = ('window', 'observer_start', 'reconverge_time')
 #: Length of the default evaluation window of a bag without run info (s), as the runner's.

@@ -21,7 +21,6 @@ fault harness can reach into them: trip a thruster, freeze a sensor, jump a fix.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 from typing import Callable
 
 import numpy as np
@@ -35,15 +34,15 @@ from marine_gnc.loops.dp import DPControlLoop
 from marine_gnc.loops.observer import ObserverLoop
 from marine_gnc.loops.plant import make_plant_loop, PeriodOutput
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.names import (ACHIEVED_TAU, ACTUATOR_COMMAND, CONTROL_TAU, GNSS, GT_ODOM, IMU,
-                              STATE_ODOM)
+from marine_gnc.names import (ACHIEVED_TAU, ACTUATOR_COMMAND, CONTROL_TAU, DEFAULT_DATUM_LAT,
+                              DEFAULT_DATUM_LON, GNSS, GT_ODOM, IMU, STATE_ODOM)
 from marine_gnc.params import defaults
 
 #: observer node -> estimator of the observer registry
 OBSERVERS = {'kalman_observer': 'kalman', 'passive_observer': 'passive'}
 
-#: default datum of map_ned (radians), as the nodes declare it
-DEFAULT_DATUM = (math.radians(63.4400), math.radians(10.4000))
+#: default datum of map_ned (radians), as the nodes declare it (from marine_gnc.names)
+DEFAULT_DATUM = (DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON)
 
 
 @dataclass
