@@ -378,3 +378,26 @@ def test_live_redesign_validates_and_switches_bumpless():
 def test_constructor_refuses_a_bad_design():
     with pytest.raises(ValueError, match='positive definite'):
         loop(**{'pid__kp': [1e5, -1.0, 1e8]})
+
+
+def test_a_setpoint_republished_every_period_is_followed_as_one():
+    """The same setpoint again at every state (a planner, ``ros2 topic pub -r 10``) gives the
+    reference and tau of one setpoint, to the last bit: a copy is no new step (each copy
+    restarted the reference's low-pass stage, and the vessel stayed where it was)."""
+    sp = np.array([10.0, 10.0, math.radians(30.0)])
+    runs = []
+    for again in (False, True):
+        lp = loop(law='pid')
+        lp.on_state(np.zeros(3), np.zeros(3), 1.0, 1.0)
+        lp.on_setpoint(sp.copy(), 1.0)
+        taus = []
+        for k in range(1, 600):
+            t = 1.0 + 0.1 * k
+            if again:
+                lp.on_setpoint(sp.copy(), t - 0.05)
+            (_, tau), = lp.on_state(np.zeros(3), np.zeros(3), t, t)
+            taus.append(tau)
+        runs.append((np.array(taus), lp.eta_d.copy()))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    assert math.hypot(*runs[1][1][:2]) > 5.0      # the reference went most of the way

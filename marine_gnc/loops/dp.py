@@ -395,6 +395,11 @@ class DPControlLoop(Loop):
         self._set_setpoint(eta_r)
 
     def _set_setpoint(self, eta_r: np.ndarray) -> None:
+        if self.setpoint is not None and np.array_equal(eta_r, self.setpoint):
+            # the same setpoint again (a planner or `ros2 topic pub -r` republishing it) is
+            # no new step: restarting the reference's low-pass stage at every copy would
+            # hold the reference where it is
+            return
         self.setpoint = eta_r
         self.returning = False     # a new setpoint is a step of its own
         if self.started:
