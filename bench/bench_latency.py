@@ -74,7 +74,7 @@ class Driver:
     def __init__(self, node, rate: float):
         from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
 
-        from marine_gnc.kinematics import ned_to_llh
+        from marine_gnc.core.kinematics import ned_to_llh
         from marine_gnc.nodes import common as c
 
         self.node, self.c, self.Imu = node, c, Imu

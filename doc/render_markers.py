@@ -33,8 +33,8 @@ import numpy as np  # noqa: E402
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO), str(REPO / 'test')]
 
-from marine_gnc import viz  # noqa: E402
-from marine_gnc.config import load_yaml, resolve  # noqa: E402
+from marine_gnc.loops import markers as viz  # noqa: E402
+from marine_gnc.core.config import load_yaml, resolve  # noqa: E402
 
 BAG = REPO / 'test' / 'data' / 'golden' / 'dp_demo_pid_bag'
 

@@ -50,7 +50,7 @@ def _dp(observer: str, law: str, t_end: float = 40.0) -> dict:
 
 
 def _cs2() -> dict:
-    from marine_gnc.config import load_yaml, resolve
+    from marine_gnc.core.config import load_yaml, resolve
     s = load_yaml(resolve('scenarios', 'cs2_spath'))
     x0, g = s['initial']['eta'], s['guidance']
     nodes = {

@@ -16,7 +16,7 @@ from scipy.optimize import minimize
 from marine_gnc.allocation import qp as qpmod
 from marine_gnc.allocation.thrust_allocation import (
     ActuatorState, ThrustAllocator, generalized_inverse)
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.models.thrusters import ThrusterDynamics
 from marine_gnc.models.vessel import load_vessel
 

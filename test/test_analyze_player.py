@@ -203,7 +203,7 @@ def test_summary_json_is_strict_json_with_a_reason_for_each_absent_figure(tmp_pa
     absent figure is null with a reason naming observer_start, the present ones stay."""
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
-    from marine_gnc.jsonout import loads_strict
+    from marine_gnc.core.jsonout import loads_strict
     w = BagWriter(tmp_path / 'short').open()
     for topic in ('/ground_truth/odom', '/state/odom'):
         w.add_topic(topic, 'nav_msgs/msg/Odometry')
@@ -233,7 +233,7 @@ def test_summary_json_is_strict_json_with_a_reason_for_each_absent_figure(tmp_pa
 
 def test_strict_json_replaces_every_non_finite_value():
     import numpy as np
-    from marine_gnc.jsonout import dumps, loads_strict, strict
+    from marine_gnc.core.jsonout import dumps, loads_strict, strict
     obj = {'a': math.nan, 'b': [1.0, math.inf, np.float64('nan')], 'c': {'d': -math.inf},
            'e': np.array([1.5, np.nan]), 'f': np.int64(3), 'g': 2.5,
            'h': {'x': math.nan, 'x_reason': 'given'}}
@@ -248,7 +248,7 @@ def test_strict_json_replaces_every_non_finite_value():
 
 
 def test_every_json_file_the_package_writes_goes_through_jsonout():
-    """No json.dump / json.dumps in the package outside marine_gnc/jsonout.py, except the
+    """No json.dump / json.dumps in the package outside marine_gnc/core/jsonout.py, except the
     run info stored in a bag (exact floats of a scenario, all finite: RunInfo.to_json)."""
     import re
     root = Path(analysis.__file__).resolve().parent.parent

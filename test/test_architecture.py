@@ -28,17 +28,17 @@ PKG = REPO / 'marine_gnc'
 SHELLS = ('simulator', 'kalman_observer', 'passive_observer', 'dp_controller', 'allocation',
           'autopilot', 'los_guidance', 'rrd_controller', 'visualization')
 #: marine_gnc modules a shell may import (prefixes)
-ALLOWED = ('marine_gnc.loops', 'marine_gnc.nodes.common', 'marine_gnc.frames',
-           'marine_gnc.params', 'marine_gnc.config', 'marine_gnc.models.vessel',
-           'marine_gnc.models.craft', 'marine_gnc.kinematics', 'marine_gnc.nodes.kalman_observer',
-           'marine_gnc.viz', 'marine_gnc.nodes.sim_lockstep', 'marine_gnc.nodes.stepping',
-           'marine_gnc.names')
+ALLOWED = ('marine_gnc.loops', 'marine_gnc.nodes.common', 'marine_gnc.core.frames',
+           'marine_gnc.core.params', 'marine_gnc.core.config', 'marine_gnc.models.vessel',
+           'marine_gnc.models.craft', 'marine_gnc.core.kinematics',
+           'marine_gnc.nodes.kalman_observer', 'marine_gnc.nodes.sim_lockstep',
+           'marine_gnc.nodes.stepping', 'marine_gnc.core.names')
 #: method calls that are algorithm steps (the loop makes them)
 STEPS = ('predict', 'update_position', 'update_heading', 'allocate', 'pinv', 'set_setpoint',
          'set_integral_tau', 'offer', 'release', 'feed', 'stale', 'check_stamp')
 CORE = sorted(str(p.relative_to(REPO)) for p in
               list((PKG / 'loops').glob('*.py')) + list((PKG / 'runs').glob('*.py'))
-              + [PKG / 'frames.py', PKG / 'params.py', PKG / 'names.py'])
+              + list((PKG / 'core').glob('*.py')))
 
 
 def _imports(tree) -> list[str]:
@@ -100,13 +100,11 @@ def test_shell_makes_no_algorithm_step(name):
 #: A package (or top-level module) of marine_gnc missing here fails the test: a new one is
 #: placed on purpose.
 LAYERS = (
-    ('core', {'params', 'config', 'validation', 'frames', 'kinematics', 'jsonout', 'bags',
-              'dnv_st_0111', 'names', 'core'}),
+    ('core', {'core', 'bags'}),
     ('models', {'models', 'environment'}),
     ('laws', {'control', 'estimation', 'allocation', 'guidance', 'sim', 'metrics'}),
-    ('loops', {'loops', 'viz'}),
-    ('runs', {'runs', 'capability', 'capability_dnv', 'capability_l3', 'capability_report',
-              'cli'}),
+    ('loops', {'loops'}),
+    ('runs', {'runs', 'capability'}),
     ('nodes', {'nodes'}),
 )
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from marine_gnc.config import ConfigError, resolve
+from marine_gnc.core.config import ConfigError, resolve
 from marine_gnc.control.depth import DepthPID, DepthSlidingMode
 from marine_gnc.models.auv import NpsAuv
 from marine_gnc.models.craft import ActuatorServo, load_craft, rk4

@@ -536,7 +536,7 @@ def _ship_bag(path, roll_amp):
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import Imu, JointState
     from std_msgs.msg import Float64
-    from marine_gnc.kinematics import euler_to_quat
+    from marine_gnc.core.kinematics import euler_to_quat
     w = BagWriter(path).open()
     for topic, typ in (('/autopilot/heading', 'std_msgs/msg/Float64'),
                        ('/state/odom', 'nav_msgs/msg/Odometry'),

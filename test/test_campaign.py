@@ -23,7 +23,7 @@ import threading
 import pytest
 import yaml
 
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.runs import campaign as cmp
 
 pytestmark = pytest.mark.slow

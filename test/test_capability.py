@@ -1,4 +1,4 @@
-"""The model balance of issue 12 (:class:`marine_gnc.capability.Level1`: the project's load
+"""The model balance of issue 12 (:class:`marine_gnc.capability.level1.Level1`: the project's load
 models against the thrusters, no thrust losses) and the capability tool's bad input. The
 DNV-ST-0111 Level 1 and 2 analyses of the tool are tested in test_capability_dnv.py.
 
@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from marine_gnc import capability as cap
-from marine_gnc.config import ConfigError
+from marine_gnc.capability import level1 as cap
+from marine_gnc.core.config import ConfigError
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import capability as cli
 

@@ -2,8 +2,8 @@
 
 1. Every load term of two directions of the default vessel equals a hand calculation of the
    standard's formulas [3.5]-[3.7], written out here in the standard's own frame (y to port)
-   independently of marine_gnc.dnv_st_0111, to 1e-6 relative; the same for the nominal thrust
-   [3.9.2] and the ventilation loss [3.9.4].
+   independently of marine_gnc.capability.dnv_st_0111, to 1e-6 relative; the same for the nominal
+   thrust [3.9.2] and the ventilation loss [3.9.4].
 2. Someone else's numbers: the worked Beaufort 6 loads and the nominal thrusts of the
    fictional 80 m OSV of a public DNV-ST-0111 Level 1 implementation
    (WilliamBoland1/Prosjektoppgave_Collab, HANDOVER.md, "Test vessel", checked there against
@@ -24,9 +24,9 @@ import math
 import numpy as np
 import pytest
 
-from marine_gnc import capability_dnv as cd
-from marine_gnc import dnv_st_0111 as dnv
-from marine_gnc.capability import INTACT, load_beaufort
+from marine_gnc.capability import dnv as cd
+from marine_gnc.capability import dnv_st_0111 as dnv
+from marine_gnc.capability.level1 import INTACT, load_beaufort
 from marine_gnc.nodes import capability as cli
 
 REL = 1e-6
@@ -260,7 +260,7 @@ def test_non_dp_craft_and_missing_particulars(vessel, words, tmp_path, capsys):
 
 
 def test_missing_particular_names_key_and_level(tmp_path, capsys):
-    from marine_gnc.config import config_dir
+    from marine_gnc.core.config import config_dir
     text = (config_dir() / 'vessels' / 'psv_mmc887.yaml').read_text()
     p = tmp_path / 'v.yaml'
     p.write_text(text.replace('  Los: 84.0', '  # Los removed'))
@@ -273,7 +273,7 @@ def test_missing_particular_names_key_and_level(tmp_path, capsys):
 
 
 def test_level2_drift_table_and_site_table(tmp_path, capsys):
-    from marine_gnc.config import config_dir
+    from marine_gnc.core.config import config_dir
     text = (config_dir() / 'vessels' / 'psv_mmc887.yaml').read_text()
     table = ('  wave_drift:\n'
              '    tp: [6.0, 12.0]\n'

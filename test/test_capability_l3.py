@@ -26,10 +26,10 @@ import math
 import numpy as np
 import pytest
 
-from marine_gnc import capability_l3 as l3
-from marine_gnc import dnv_st_0111 as dnv
-from marine_gnc.capability import load_beaufort
-from marine_gnc.config import load_yaml, resolve
+from marine_gnc.capability import level3 as l3
+from marine_gnc.capability import dnv_st_0111 as dnv
+from marine_gnc.capability.level1 import load_beaufort
+from marine_gnc.core.config import load_yaml, resolve
 from marine_gnc.nodes import capability_l3 as cli
 
 DIRECTIONS = [0.0, 90.0]
@@ -52,7 +52,7 @@ def test_level3_at_most_level2_beam(case):
 def test_same_losses_drift_and_cases_as_the_static_levels(tmp_path):
     tb = load_beaufort()
     beta, coef = l3.static_terms('psv_mmc887', 60.0, 17.1, tb)
-    from marine_gnc.capability_dnv import DNVCapability, model_for_level2
+    from marine_gnc.capability.dnv import DNVCapability, model_for_level2
     model, drift = model_for_level2('psv_mmc887')
     eng = DNVCapability(dnv.load_dp_vessel('psv_mmc887'), 2, tb, model=model, drift=drift)
     w = tb.weather(17.1)

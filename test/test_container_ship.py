@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from marine_gnc.config import ConfigError, load_yaml, resolve
+from marine_gnc.core.config import ConfigError, load_yaml, resolve
 from marine_gnc.sim.craft import ConstantLoad, CraftPlant
 from marine_gnc.models import container as cs
 from marine_gnc.models.container import ContainerShip, linear_d13_model

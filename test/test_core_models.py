@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from marine_gnc.config import ConfigError, Section, load_yaml
+from marine_gnc.core.config import ConfigError, Section, load_yaml
 from marine_gnc.environment import WaveMotion, wind_force
 from marine_gnc.environment.markov import GaussMarkov
-from marine_gnc.kinematics import (J_Theta, Rz, Rzyx, euler_to_quat, llh_to_ned, ned_to_llh,
-                                   quat_to_euler, ssa)
+from marine_gnc.core.kinematics import (J_Theta, Rz, Rzyx, euler_to_quat, llh_to_ned, ned_to_llh,
+                                        quat_to_euler, ssa)
 from marine_gnc.models.thrusters import ThrusterDynamics
 from marine_gnc.models.vessel import load_vessel, m2c, supply_matrices
 from marine_gnc.sim.sensors import Gnss

@@ -21,7 +21,7 @@ from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, Paramet
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
-from marine_gnc.frames import fix_to_ned, ned_to_fix
+from marine_gnc.core.frames import fix_to_ned, ned_to_fix
 from marine_gnc.loops.datum import DATUM_SPECS, datum_followers, resolve_datum
 from marine_gnc.nodes import common as c
 
@@ -82,7 +82,7 @@ def test_datum_in_degrees_on_the_simulator_and_radians_on_the_observer(domain_id
 
 
 def test_disagreeing_datum_units_are_refused(domain_id):
-    from marine_gnc.config import ConfigError
+    from marine_gnc.core.config import ConfigError
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     from marine_gnc.nodes.simulator import Simulator

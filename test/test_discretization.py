@@ -28,7 +28,7 @@ from scipy.linalg import expm
 
 from marine_gnc.estimation.kalman import DPKalmanFilter, KalmanParams, wave_model
 from marine_gnc.estimation.passive import PassiveObserver, PassiveParams, passive_gains
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.models.vessel import load_vessel
 
 V = load_vessel('supply_vessel')

@@ -25,7 +25,7 @@ from marine_gnc.control.dp.adaptive_fl import (DISTURBANCE_NAMES, THETA_NAMES, A
                                                regressor)
 from marine_gnc.control.dp.registry import REGISTRY, make_law
 from marine_gnc.control.reference import ReferenceModel3
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.loops.dp import law_spec, parameter_specs
 from marine_gnc.models.vessel import load_vessel
 from test_loop_dp import settled_pid

@@ -12,7 +12,7 @@ from marine_gnc.control.dp.lqr import LQLaw
 from marine_gnc.control.dp.pid import PIDLaw, pole_placement_gains
 from marine_gnc.control.dp.registry import make_law
 from marine_gnc.control.reference import ReferenceModel3
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.models.vessel import load_vessel
 
 VESSEL = load_vessel('supply_vessel')

@@ -24,10 +24,10 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from marine_gnc import frames
+from marine_gnc.core import frames
 from marine_gnc.control.dp.fl_body import FLBodyLaw, fl_body_gains
 from marine_gnc.control.dp.registry import REGISTRY, make_law
-from marine_gnc.kinematics import Rz
+from marine_gnc.core.kinematics import Rz
 from marine_gnc.loops.base import OK, WARN, Refused
 from marine_gnc.loops.dp import (STOP_TOLERANCE, VELOCITY_SETPOINT, DPControlLoop, law_spec,
                                  parameter_specs)

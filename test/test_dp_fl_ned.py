@@ -18,7 +18,7 @@ from scipy.linalg import expm
 from marine_gnc.control.dp.fl_ned import FLNedLaw, fl_ned_gains
 from marine_gnc.control.dp.registry import REGISTRY, make_law
 from marine_gnc.control.reference import ReferenceModel3
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.loops.dp import law_spec, parameter_specs
 from marine_gnc.models.vessel import load_vessel
 from test_loop_dp import settled_pid

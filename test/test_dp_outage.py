@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from marine_gnc.control.reference import ReferenceModel3
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.loops.dp import DPControlLoop
 from marine_gnc.loops.observer import ObserverLoop
 from marine_gnc.runs.dp_stack import scenario_stack

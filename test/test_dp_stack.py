@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import golden
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.runs.dp_stack import DPStack, scenario_stack
 from marine_gnc.runs.scenario import load_scenario
 

@@ -26,7 +26,7 @@ from marine_gnc.control.dp.registry import REGISTRY, make_law
 from marine_gnc.control.dp.wohc import WOHCLaw, weather_heading
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.environment import wave_drift_force, wind_force
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.loops.dp import law_spec, parameter_specs
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.runs.dp_stack import scenario_stack

@@ -20,7 +20,7 @@ from marine_gnc.allocation.thrust_allocation import ThrustAllocator
 from marine_gnc.control.dp.pid import PIDLaw
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.environment.waves import WaveMotion
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.models.thrusters import ThrusterDynamics
 from marine_gnc.models.vessel import load_vessel, rk4
 

@@ -29,7 +29,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int32
 
-from marine_gnc.config import load_yaml, resolve
+from marine_gnc.core.config import load_yaml, resolve
 from marine_gnc.guidance.los import track_errors
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.los_guidance import ACTIVE_LEG

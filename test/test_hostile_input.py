@@ -123,7 +123,7 @@ def test_use_sim_time_is_read_only_after_start(domain_id):
 # --------------------------------------------------------------------------- security
 def test_a_vessel_model_outside_the_craft_registry_is_never_imported(tmp_path):
     import sys
-    from marine_gnc.config import ConfigError
+    from marine_gnc.core.config import ConfigError
     from marine_gnc.models.craft import CRAFT_REGISTRY, load_craft
     mod = tmp_path / 'i24_evil_module.py'
     mod.write_text('import pathlib\npathlib.Path(__file__).with_suffix(".ran").touch()\n'
@@ -150,7 +150,7 @@ def _dp_loop(**values):
     from marine_gnc.loops.base import Refused  # noqa: F401
     from marine_gnc.loops.dp import DPControlLoop, parameter_specs
     from marine_gnc.models.vessel import load_vessel
-    from marine_gnc.params import defaults
+    from marine_gnc.core.params import defaults
     vessel = load_vessel('supply_vessel')
     v = defaults(parameter_specs(vessel))
     v.update(values)

@@ -17,7 +17,7 @@ from scipy.linalg import expm, solve_continuous_lyapunov
 from scipy.signal import cont2discrete, lfilter, welch
 
 from marine_gnc.estimation.kalman import DPKalmanFilter, KalmanParams, wave_model
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.models.vessel import load_vessel
 
 DT = 0.1

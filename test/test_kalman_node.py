@@ -19,7 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
-from marine_gnc.kinematics import Rz, ned_to_llh
+from marine_gnc.core.kinematics import Rz, ned_to_llh
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.kalman_observer import KalmanObserver

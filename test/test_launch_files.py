@@ -248,9 +248,9 @@ def test_params_file_sections_are_refused_unless_wildcard(tmp_path):
 
 
 def test_a_refused_parameter_names_the_file_or_argument_that_gave_it(tmp_path):
-    """:func:`marine_gnc.params.parameter_source`: the last ``--params-file`` (in
+    """:func:`marine_gnc.core.params.parameter_source`: the last ``--params-file`` (in
     command-line order) whose section for the node sets the parameter, or ``-p``."""
-    from marine_gnc.params import parameter_source
+    from marine_gnc.core.params import parameter_source
     first, second = tmp_path / 'first.yaml', tmp_path / 'second.yaml'
     first.write_text('/**:\n  ros__parameters:\n    method: qp\n    pid: {wn: 1.0}\n')
     second.write_text('/**/allocation:\n  ros__parameters:\n    method: nonsense\n'

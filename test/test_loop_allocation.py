@@ -15,7 +15,7 @@ from marine_gnc.loops.allocation import (
     actuator_name, allocation_specs, AllocationLoop, CONTROL_TAU)
 from marine_gnc.loops.base import ERROR, OK, Refused, WARN
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.params import defaults
+from marine_gnc.core.params import defaults
 
 VESSEL = load_vessel('supply_vessel')
 LAYOUT = VESSEL.layout

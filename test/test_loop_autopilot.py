@@ -3,8 +3,8 @@ depth law registries.
 
 The regression test feeds the loop a scripted input sequence (setpoints, refusals, IMU and
 odometry, a live law switch, a refused design, a lost IMU with its watchdog, disable/enable,
-reset) decoded exactly as the node decodes its messages (:func:`marine_gnc.frames.
-attitude_wire`, :func:`marine_gnc.frames.stamp_wire`); the expected commands were published
+reset) decoded exactly as the node decodes its messages (:func:`marine_gnc.core.frames.
+attitude_wire`, :func:`marine_gnc.core.frames.stamp_wire`); the expected commands were published
 by the ``autopilot`` node of commit cbf030f (before the loop core) for the same messages.
 """
 
@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 import golden
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.control import heading as ap
 from marine_gnc.control.depth import DEPTH_LAW, DEPTH_LAWS, DepthSlidingMode
 from marine_gnc.control.reference import AutopilotReference
-from marine_gnc.frames import attitude_wire, sec_to_ns, stamp_wire
+from marine_gnc.core.frames import attitude_wire, sec_to_ns, stamp_wire
 from marine_gnc.loops import autopilot as core
 from marine_gnc.loops.autopilot import AutopilotLoop
 from marine_gnc.loops.base import ERROR, OK, WARN, Refused
@@ -395,7 +395,7 @@ def test_loop_gives_the_commands_the_node_published_before_the_loop_core(vessel,
 def test_craft_defaults_cs2_section_container_and_auv_unchanged(ship_design, auv_design):
     """CS2 takes los_backstepping and the S-path reference limits from its YAML section;
     the container ship and the AUV keep the spec defaults (their golden runs use them)."""
-    from marine_gnc.params import defaults
+    from marine_gnc.core.params import defaults
     cs2 = load_craft('cybership2_nominal')
     d = defaults(core.specs(ap.AutopilotDesign(cs2, 1.0, 'cybership2_nominal')))
     assert (d['law'], d['reference.wn'], d['reference.r_max'], d['reference.a_max']) == \

@@ -15,15 +15,15 @@ import numpy as np
 import pytest
 
 import golden
-from marine_gnc import frames
+from marine_gnc.core import frames
 from marine_gnc.control.dp.registry import REGISTRY, make_law
 from marine_gnc.control.reference import ReferenceModel3
-from marine_gnc.kinematics import Rz
+from marine_gnc.core.kinematics import Rz
 from marine_gnc.loops.base import ERROR, OK, WARN, Refused
 from marine_gnc.loops.dp import (
     FIRST_DT, VESSEL, DPControlLoop, law_keys, parameter_specs)
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.params import defaults
+from marine_gnc.core.params import defaults
 
 V = load_vessel('supply_vessel')
 BAG = Path(__file__).resolve().parent / 'data' / 'golden' / 'dp_demo_pid_bag'

@@ -9,7 +9,7 @@ from marine_gnc.guidance.los import LosGuidance
 from marine_gnc.loops.base import ERROR, OK, WARN, Refused
 from marine_gnc.loops.guidance import (GUIDANCE_KEYS, PARAMS, STATE_ODOM, WAYPOINTS,
                                        GuidanceLoop, flat_route, waypoints_param)
-from marine_gnc.params import check_values, defaults
+from marine_gnc.core.params import check_values, defaults
 
 NU = np.zeros(3)
 
@@ -197,7 +197,7 @@ def test_craft_defaults_container_ship_bitwise_cs2_from_its_section_rule_for_oth
 
 
 def test_a_bad_defaults_section_is_refused_with_file_and_key(tmp_path):
-    from marine_gnc.config import ConfigError, load_yaml, resolve
+    from marine_gnc.core.config import ConfigError, load_yaml, resolve
     from marine_gnc.loops.guidance import guidance_specs
     import yaml
     data = load_yaml(resolve('vessels', 'cybership2_nominal'))

@@ -24,7 +24,7 @@ import pytest
 import golden
 from marine_gnc.estimation.kalman import DPKalmanFilter, KalmanParams
 from marine_gnc.estimation.passive import PassiveObserver, PassiveParams
-from marine_gnc.kinematics import euler_to_quat, llh_to_ned, quat_to_rotation, Rz
+from marine_gnc.core.kinematics import euler_to_quat, llh_to_ned, quat_to_rotation, Rz
 from marine_gnc.loops.base import OK, Refused, WARN
 from marine_gnc.loops.observer import (ACHIEVED_TAU, CONTROL_TAU, Estimate, GNSS,
                                        GNSS_BUFFER, IMU, LOOP_PARAMS, loop_params,

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.sim.craft import CraftPlant
 from marine_gnc.loops.base import OK, Refused, WARN
 from marine_gnc.loops.plant import (
@@ -20,7 +20,7 @@ from marine_gnc.loops.plant import (
 from marine_gnc.models.craft import load_craft
 from marine_gnc.models.linearize import trim
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.params import defaults
+from marine_gnc.core.params import defaults
 from marine_gnc.sim.vessel import EnvironmentSettings, Plant
 
 VESSEL = load_vessel('supply_vessel')

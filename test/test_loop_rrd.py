@@ -11,7 +11,7 @@ from marine_gnc.control import rrd
 from marine_gnc.loops.base import OK, WARN, Refused
 from marine_gnc.loops.rrd import DESIGN_KEYS, FIRST_DT, IMU, PARAMS, RRDLoop, build
 from marine_gnc.models.craft import load_craft
-from marine_gnc.params import check_values, defaults
+from marine_gnc.core.params import check_values, defaults
 
 
 @pytest.fixture(scope='module')

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from marine_gnc.config import load_yaml, resolve
+from marine_gnc.core.config import load_yaml, resolve
 from marine_gnc.control.path_following import LosBackstepping, M_CS2, N_CS2
 from marine_gnc.guidance.los import LosGuidance, clean_route, track_errors
 from marine_gnc.control.reference import HeadingReference, SpeedReference

@@ -225,7 +225,7 @@ def test_cs2_spath_across_processes(domain_id, tmp_path):
     their CS2 defaults (``vessel`` only: los_backstepping, enclosure LOS, R = acceptance = L,
     0.1 m/s; config/vessels/cybership2_nominal.yaml ``defaults``): the S-path route from a
     parameter, every waypoint in order, converged on the run-out."""
-    from marine_gnc.config import load_yaml, resolve
+    from marine_gnc.core.config import load_yaml, resolve
     s = load_yaml(resolve('scenarios', 'cs2_spath'))
     x0 = s['initial']['eta']
     remap = ['state/odom:=ground_truth/odom']

@@ -22,7 +22,7 @@ from marine_gnc.control.dp.registry import make_law
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.estimation.kalman import DPKalmanFilter
 from marine_gnc.estimation.passive import PassiveObserver, PassiveParams, passive_gains
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.sim.vessel import EnvironmentSettings, Plant
 

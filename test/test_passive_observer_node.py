@@ -15,7 +15,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
-from marine_gnc.kinematics import Rz, ned_to_llh
+from marine_gnc.core.kinematics import Rz, ned_to_llh
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
 from rosutil import Probe, start_node, stop

@@ -14,11 +14,11 @@ import math
 import numpy as np
 import pytest
 
-from marine_gnc import frames
+from marine_gnc.core import frames
 from marine_gnc.control.dp.nonlinear import PDBiasLaw
 from marine_gnc.control.dp.pid import (PIDLaw, check_pid_design, pid_closed_loop_eigenvalues,
                                        pole_placement_gains)
-from marine_gnc.kinematics import Rz
+from marine_gnc.core.kinematics import Rz
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.runs.dp_stack import scenario_stack
 from marine_gnc.runs.scenario import load_scenario

@@ -17,7 +17,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
-from marine_gnc.params import format_value
+from marine_gnc.core.params import format_value
 
 REPO = Path(__file__).resolve().parent.parent
 README = REPO / 'README.md'
@@ -122,7 +122,7 @@ def _registries():
 
 def law_tables(family: str) -> str:
     """One table per law of a registry, from the laws' own ParamSpecs."""
-    from marine_gnc.params import spec_table
+    from marine_gnc.core.params import spec_table
     out = []
     for name, cls in _registries()[family].items():
         doc = getattr(cls, 'summary', '') or \
@@ -160,10 +160,10 @@ SPEC_PAGES = {'bags.md': ('bag_recorder', 'bag_player')}
 @pytest.mark.parametrize('page,node_name', [(p, n) for p, ns in SPEC_PAGES.items()
                                             for n in ns])
 def test_doc_spec_tables_are_the_param_specs(page, node_name):
-    """doc/bags.md's parameter tables are :func:`marine_gnc.params.spec_table` of the nodes'
+    """doc/bags.md's parameter tables are :func:`marine_gnc.core.params.spec_table` of the nodes'
     ParamSpecs, the same ones ``--help`` prints (issue 25: the page said exit_when_done
     defaults to false while --help said true). ``UPDATE_README=1`` rewrites them."""
-    from marine_gnc.params import spec_table
+    from marine_gnc.core.params import spec_table
     doc = REPO / 'doc' / page
     text = doc.read_text()
     begin, end = f'<!-- specs:{node_name} -->', f'<!-- /specs:{node_name} -->'

@@ -32,7 +32,7 @@ from marine_gnc.loops.plant import make_plant_loop
 from marine_gnc.loops.rrd import PARAMS as RRD_PARAMS, RRDLoop
 from marine_gnc.models.craft import load_craft
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.params import defaults
+from marine_gnc.core.params import defaults
 from marine_gnc.runs.dp_stack import scenario_stack
 from marine_gnc.runs.scenario import load_scenario
 

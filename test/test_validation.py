@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from marine_gnc import validation as v
+from marine_gnc.core import validation as v
 
 
 def test_finite_number():

@@ -2,7 +2,7 @@
 point and thrust in the right frame and at the right positions, the RViz config and the
 Foxglove layouts.
 
-The geometry is checked in the pure core (:mod:`marine_gnc.viz`) against hand-computed
+The geometry is checked in the pure core (:mod:`marine_gnc.loops.markers`) against hand-computed
 numbers and against :class:`marine_gnc.guidance.los.LosGuidance` itself; across processes
 the simulator (true pose), ``los_guidance`` (LOS outputs) and the node run as their own
 processes, the test publishes the other inputs and checks the markers it receives.
@@ -25,13 +25,13 @@ from std_msgs.msg import Float64, Int32
 from visualization_msgs.msg import Marker, MarkerArray
 import yaml
 
-from marine_gnc import viz
-from marine_gnc.frames import ned_to_enu, odom_eta
+from marine_gnc.loops import markers as viz
+from marine_gnc.core.frames import ned_to_enu, odom_eta
 from marine_gnc.guidance.los import LosGuidance, Route
 from marine_gnc.loops.base import Refused
 from marine_gnc.models.thrusters import ThrusterLayout
 from marine_gnc.nodes import common as c
-from marine_gnc.params import defaults
+from marine_gnc.core.params import defaults
 from rosutil import REPO, Probe, route_msg, start_node, stop
 
 SUPPLY_L, SUPPLY_B = 76.2, 18.0

@@ -17,7 +17,7 @@
 #   wind_speed is the upper limit of the Beaufort band: mean wind speed 10 m above the sea,
 #   one-hour mean (m/s). A vessel that holds the row of Beaufort n has DP capability number n.
 #
-# How marine_gnc uses it (marine_gnc/capability.py)
+# How marine_gnc uses it (marine_gnc/capability/level1.py)
 #   Between rows the weather is interpolated linearly in the wind speed (Hs, Tp, current),
 #   so the search can run on a continuous wind speed. That interpolation is this package's
 #   choice; the standard only asks for the integer rows. Wind, waves and current all come

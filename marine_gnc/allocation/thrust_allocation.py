@@ -64,7 +64,7 @@ import numpy as np
 from marine_gnc.allocation import qp as qpmod
 # the unconstrained method; re-exported here, where the allocation API is
 from marine_gnc.allocation.pinv import generalized_inverse  # noqa: F401
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.models.thrusters import ThrusterLayout
 
 # Solver choice by bench/bench_allocation.py (supply vessel: 9 variables, 3 equalities, 32

@@ -31,7 +31,7 @@ q_d = theta_d_dot = -d_d_ddot / U, q_d_dot = -d_d_dddot / U. f_hat = 0.
 Also :class:`DepthPID`, a cascaded depth-to-pitch PID for comparison. Pure numpy/scipy.
 
 The depth laws the autopilot builds are registered in :data:`DEPTH_LAWS` (a
-:class:`marine_gnc.params.Registry`): each declares its parameters as ``PARAMS`` and is built
+:class:`marine_gnc.core.params.Registry`): each declares its parameters as ``PARAMS`` and is built
 by ``from_params(design, values)`` from a
 :class:`marine_gnc.control.heading.design.AutopilotDesign` (craft and design speed).
 """
@@ -46,8 +46,8 @@ import scipy.linalg
 
 from marine_gnc.control.pole_placement import acker
 from marine_gnc.control.reference import third_order
-from marine_gnc.params import ParamSpec, Registry
-from marine_gnc.validation import number
+from marine_gnc.core.params import ParamSpec, Registry
+from marine_gnc.core.validation import number
 
 #: The depth laws by name (the autopilot's depth mode runs :data:`DEPTH_LAW`).
 DEPTH_LAWS = Registry('depth')

@@ -23,7 +23,7 @@ import numpy as np
 import scipy.integrate
 import scipy.linalg
 
-from marine_gnc.validation import (
+from marine_gnc.core.validation import (
     finite_matrix, finite_number, positive_semidefinite, symmetric_part)
 
 

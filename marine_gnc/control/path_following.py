@@ -29,8 +29,8 @@ import math
 
 import numpy as np
 
-from marine_gnc.kinematics import ssa
-from marine_gnc.validation import positive_finite
+from marine_gnc.core.kinematics import ssa
+from marine_gnc.core.validation import positive_finite
 
 #: Controller model of the CS2 experiment, Section 13.3.12
 M_CS2 = np.array([[25.8, 0.0, 0.0], [0.0, 33.8, 1.0115], [0.0, 1.0115, 2.76]])

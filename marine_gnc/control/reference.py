@@ -58,9 +58,9 @@ import math
 import numpy as np
 import scipy.linalg
 
-from marine_gnc.kinematics import ssa
-from marine_gnc.params import ParamSpec
-from marine_gnc.validation import number, positive_finite
+from marine_gnc.core.kinematics import ssa
+from marine_gnc.core.params import ParamSpec
+from marine_gnc.core.validation import number, positive_finite
 
 FORMS = ('cascade', 'third_order')
 

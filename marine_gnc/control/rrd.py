@@ -40,9 +40,9 @@ from scipy.signal import place_poles
 
 from marine_gnc.allocation.pinv import generalized_inverse
 from marine_gnc.control.lq import lqr, lqtracker
-from marine_gnc.kinematics import ssa
-from marine_gnc.params import n_values, ParamSpec, Registry
-from marine_gnc.validation import shaped_array
+from marine_gnc.core.kinematics import ssa
+from marine_gnc.core.params import n_values, ParamSpec, Registry
+from marine_gnc.core.validation import shaped_array
 
 #: State names of the RRD model (13.106), in order.
 STATES = ('v', 'p', 'r', 'phi', 'psi')
@@ -593,7 +593,7 @@ def fin_only_design(A, B, b_fin, Q=(10000.0, 1000.0, 10.0, 1.0), R=5.0,
 
 
 # --------------------------------------------------------------------------- law registry
-#: The RRD laws of the ``rrd_controller`` by name (:class:`marine_gnc.params.Registry`).
+#: The RRD laws of the ``rrd_controller`` by name (:class:`marine_gnc.core.params.Registry`).
 REGISTRY = Registry('RRD')
 
 #: Actuator modes: rudder (RRD), fin (fins damp roll, rudder steers), fin_rudder (combined).

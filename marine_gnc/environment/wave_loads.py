@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from marine_gnc.validation import positive_numbers
+from marine_gnc.core.validation import positive_numbers
 
 G = 9.81
 

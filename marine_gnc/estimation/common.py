@@ -32,8 +32,8 @@ from typing import Callable, Hashable, TypeVar
 import numpy as np
 from scipy.linalg import expm
 
-from marine_gnc.kinematics import remove_lever_arm
-from marine_gnc.validation import finite_array, finite_scalar
+from marine_gnc.core.kinematics import remove_lever_arm
+from marine_gnc.core.validation import finite_array, finite_scalar
 
 _T = TypeVar('_T')
 

@@ -63,8 +63,8 @@ from scipy.stats import chi2
 
 from marine_gnc.estimation.common import (cached, MeasurementCounters, PositionWatch,
                                           rot2_split, scaled_expm, scaled_van_loan)
-from marine_gnc.kinematics import ssa
-from marine_gnc.validation import finite_array, finite_scalar, vec3
+from marine_gnc.core.kinematics import ssa
+from marine_gnc.core.validation import finite_array, finite_scalar, vec3
 
 #: Index slices of the state vector.
 XI1 = slice(0, 3)

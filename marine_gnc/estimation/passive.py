@@ -69,8 +69,8 @@ from scipy.linalg import expm
 from marine_gnc.estimation.common import (cached, MeasurementCounters, PositionWatch,
                                           scaled_expm)
 from marine_gnc.estimation.kalman import BIAS, ETA, NU, NX, wave_model, XI2
-from marine_gnc.kinematics import Rz, ssa
-from marine_gnc.validation import finite_array, finite_scalar, vec3
+from marine_gnc.core.kinematics import Rz, ssa
+from marine_gnc.core.validation import finite_array, finite_scalar, vec3
 
 
 _vec3 = vec3

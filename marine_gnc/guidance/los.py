@@ -41,8 +41,8 @@ import math
 
 import numpy as np
 
-from marine_gnc.kinematics import ssa
-from marine_gnc.validation import positive_finite
+from marine_gnc.core.kinematics import ssa
+from marine_gnc.core.validation import positive_finite
 
 METHODS = ('lookahead', 'enclosure', 'ilos')
 SWITCHING = ('circle', 'along_track', 'both')

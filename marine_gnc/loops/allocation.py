@@ -26,8 +26,8 @@ from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Status
 from marine_gnc.models.thrusters import ThrusterLayout
 from marine_gnc.models.vessel import VesselModel, load_vessel
 #: topic of the tau input (refusals are counted under it)
-from marine_gnc.names import CONTROL_TAU
-from marine_gnc.params import ParamSpec, check_values, defaults, n_values
+from marine_gnc.core.names import CONTROL_TAU
+from marine_gnc.core.params import ParamSpec, check_values, defaults, n_values
 
 #: parameters that make up the allocator (a change rebuilds it)
 ALLOC_KEYS = ('weights', 'dof_weights', 'slack_weight', 'polygon_sides', 'solver')

@@ -22,17 +22,17 @@ from typing import Any, Callable
 
 import numpy as np
 
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.control.heading import HEADING_LAWS, AutopilotDesign, SpeedPI
 from marine_gnc.control.depth import DEPTH_LAW, DEPTH_LAWS
 from marine_gnc.control.reference import AutopilotReference
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.loops.base import (OK, WARN, input_status, Loop, refused, Status,
                                    try_designs)
 #: input topics (the names the refusal counters use)
-from marine_gnc.names import (AUTOPILOT_DEPTH, AUTOPILOT_HEADING, AUTOPILOT_SPEED, IMU,
-                              STATE_ODOM)
-from marine_gnc.params import ParamSpec, check_values, defaults
+from marine_gnc.core.names import (AUTOPILOT_DEPTH, AUTOPILOT_HEADING, AUTOPILOT_SPEED, IMU,
+                                   STATE_ODOM)
+from marine_gnc.core.params import ParamSpec, check_values, defaults
 
 #: step assumed for the first IMU message (no previous stamp), s
 FIRST_DT = 0.1
@@ -125,7 +125,7 @@ def craft_section(vessel: str | None) -> tuple[str, dict]:
     limits (each with its source in the file). Empty for a craft without a file or
     section: the defaults of the specs (the container ship's) hold."""
     from marine_gnc.loops.craft_defaults import node_section
-    from marine_gnc.config import resolve
+    from marine_gnc.core.config import resolve
     if not vessel:
         return '', {}
     try:

@@ -22,8 +22,8 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Iterable
 
-from marine_gnc.config import ConfigError, Section, load_yaml, resolve
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.config import ConfigError, Section, load_yaml, resolve
+from marine_gnc.core.params import ParamSpec
 
 #: top-level key of the per-craft section in a vessel YAML
 SECTION = 'defaults'

@@ -13,9 +13,9 @@ import math
 
 #: default datum of map_ned (Trondheimsfjorden), degrees as NavSatFix gives them, and the
 #: same in radians
-from marine_gnc.names import (DEFAULT_DATUM_DEG as DATUM_DEG, DEFAULT_DATUM_LAT,
-                              DEFAULT_DATUM_LON)
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.names import (DEFAULT_DATUM_DEG as DATUM_DEG, DEFAULT_DATUM_LAT,
+                                   DEFAULT_DATUM_LON)
+from marine_gnc.core.params import ParamSpec
 
 #: the datum parameters: degrees (NavSatFix's unit) and the deprecated radians, kept equal
 DATUM_SPECS = (

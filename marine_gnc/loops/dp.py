@@ -27,7 +27,7 @@ Log lines are queued in :attr:`DPControlLoop.log` as (level, text), level ``info
 ``error`` or ``refused`` (a refusal counted inside a control step: a throttled warning); the
 shell drains them after each call (:meth:`DPControlLoop.drain_log`).
 
-The node's parameters are :class:`marine_gnc.params.ParamSpec` rows: :data:`VESSEL`, then
+The node's parameters are :class:`marine_gnc.core.params.ParamSpec` rows: :data:`VESSEL`, then
 :func:`parameter_specs` (the shared ones, every registered law's and the reference model's).
 """
 
@@ -42,13 +42,13 @@ from marine_gnc.allocation.thrust_allocation import dof_capability
 from marine_gnc.control.dp.base import DPLaw
 from marine_gnc.control.dp.registry import REGISTRY
 from marine_gnc.control.reference import ReferenceModel3
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.loops.base import (ERROR, OK, WARN, HoldOne, input_status, Loop, refused,
                                    Status, try_designs)
 #: input names (the node's topics), for refusal counters
-from marine_gnc.names import DP_SETPOINT as SETPOINT, STATE_ODOM as STATE
-from marine_gnc.names import DP_VELOCITY_SETPOINT as VELOCITY_SETPOINT
-from marine_gnc.params import ParamSpec, n_values
+from marine_gnc.core.names import DP_SETPOINT as SETPOINT, STATE_ODOM as STATE
+from marine_gnc.core.names import DP_VELOCITY_SETPOINT as VELOCITY_SETPOINT
+from marine_gnc.core.params import ParamSpec, n_values
 
 #: step assumed for the first state message (no previous stamp), s
 FIRST_DT = 0.1
@@ -161,7 +161,7 @@ def parameter_specs(vessel) -> list[ParamSpec]:
     reference model's."""
     specs = (shared_specs(vessel) + REGISTRY.specs() + list(VELOCITY_PARAMS)
              + list(REFERENCE_PARAMS))
-    from marine_gnc.config import ConfigError
+    from marine_gnc.core.config import ConfigError
     from marine_gnc.loops.craft_defaults import node_section, with_defaults
     try:
         path, sec = node_section(vessel.name, 'dp_controller')

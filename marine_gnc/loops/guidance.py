@@ -19,12 +19,12 @@ from typing import Callable
 
 import numpy as np
 
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.guidance.los import METHODS, SWITCHING, LosGuidance, LosOutput, clean_route
 from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Refused, refused, Status
 #: input topics (the names the refusal counters use)
-from marine_gnc.names import STATE_ODOM, WAYPOINTS
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.names import STATE_ODOM, WAYPOINTS
+from marine_gnc.core.params import ParamSpec
 
 #: parameters of the steering law (a change re-configures it)
 GUIDANCE_KEYS = ('method', 'lookahead', 'enclosure_radius', 'acceptance_radius', 'switching',

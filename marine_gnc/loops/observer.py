@@ -40,12 +40,12 @@ import numpy as np
 from marine_gnc.estimation.kalman import DPKalmanFilter, KalmanParams
 from marine_gnc.estimation.passive import PassiveObserver, PassiveParams
 from marine_gnc.estimation.signal_checks import FrozenSignal
-from marine_gnc.frames import finite as _finite
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.core.frames import finite as _finite
+from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.loops.base import HoldOne, Loop, OK, Refused, Status, WARN, Watchdog
 #: input names (the node's topic names)
-from marine_gnc.names import ACHIEVED_TAU, CONTROL_TAU, GNSS, IMU
-from marine_gnc.params import check_values, defaults, ParamSpec, Registry
+from marine_gnc.core.names import ACHIEVED_TAU, CONTROL_TAU, GNSS, IMU
+from marine_gnc.core.params import check_values, defaults, ParamSpec, Registry
 
 #: fixes buffered ahead of the IMU ticks at most (the oldest is dropped, counted)
 GNSS_BUFFER = 10

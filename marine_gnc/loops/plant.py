@@ -23,9 +23,9 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from marine_gnc.config import ConfigError, load_yaml, resolve
+from marine_gnc.core.config import ConfigError, load_yaml, resolve
 from marine_gnc.environment.wave_loads import SPECTRA, roll_restoring, WaveRollMoment
-from marine_gnc.frames import finite as _finite
+from marine_gnc.core.frames import finite as _finite
 from marine_gnc.loops.base import OK, WARN, Loop, Status
 # the datum parameters (degrees, the deprecated radians) and their rules, for the shells
 from marine_gnc.loops.datum import (  # noqa: F401
@@ -33,8 +33,8 @@ from marine_gnc.loops.datum import (  # noqa: F401
 from marine_gnc.models.craft import Craft, load_craft
 from marine_gnc.models.vessel import load_vessel, VesselModel
 #: input topics (refusals are counted under them)
-from marine_gnc.names import ACTUATOR_COMMAND, TAU_IDEAL
-from marine_gnc.params import ParamSpec, check_values, defaults, ordered_windows
+from marine_gnc.core.names import ACTUATOR_COMMAND, TAU_IDEAL
+from marine_gnc.core.params import ParamSpec, check_values, defaults, ordered_windows
 from marine_gnc.sim.craft import ConstantLoad, CraftMeasurements, CraftPlant
 from marine_gnc.sim.vessel import EnvironmentSettings, Measurements, Plant
 

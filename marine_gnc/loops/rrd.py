@@ -20,11 +20,11 @@ from typing import Callable
 import numpy as np
 
 from marine_gnc.control import rrd
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.loops.base import OK, WARN, Loop, Refused, Status
 #: input topics (the names the refusal counters use)
-from marine_gnc.names import AUTOPILOT_HEADING, IMU
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.names import AUTOPILOT_HEADING, IMU
+from marine_gnc.core.params import ParamSpec
 
 #: parameters of the design (a change re-designs the controller)
 DESIGN_KEYS = ('law', 'mode', 'design_model', 'U0', 'Q', 'R', 'pole.omega_roll',

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 
 
 def _series(t, y) -> tuple[np.ndarray, np.ndarray]:

@@ -11,7 +11,7 @@ import math
 import numpy as np
 from scipy.signal import welch
 
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 
 
 def window_mask(t: np.ndarray, start: float, end: float) -> np.ndarray:

@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from marine_gnc.config import ConfigError, Section
-from marine_gnc.kinematics import Rzyx, Smtrx, ssa
+from marine_gnc.core.config import ConfigError, Section
+from marine_gnc.core.kinematics import Rzyx, Smtrx, ssa
 from marine_gnc.models.craft import ActuatorSpec, Craft
 
 #: Derivatives the model reads from ``hydrodynamics`` (all required).

@@ -28,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-from marine_gnc.config import ConfigError, Section
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.config import ConfigError, Section
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.models.craft import ActuatorSpec, Craft
-from marine_gnc.validation import finite_array
+from marine_gnc.core.validation import finite_array
 
 #: Indices into the state vector.
 IU, IV, IR, IN, IE, IPSI, IP, IPHI, INS = range(9)

@@ -23,7 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
-from marine_gnc.config import ConfigError, load_yaml, resolve
+from marine_gnc.core.config import ConfigError, load_yaml, resolve
 
 #: JointState field an actuator command is carried in (DESIGN.md, ``actuators/command``).
 FIELDS = ('position', 'velocity', 'effort')

@@ -35,8 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-from marine_gnc.config import Section
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.config import Section
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.models.craft import ActuatorSpec, Craft
 from marine_gnc.models.vessel import m2c
 

@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from marine_gnc.config import Section
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.config import Section
+from marine_gnc.core.kinematics import ssa
 
 TYPES = ('tunnel', 'azimuth', 'main')
 

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from marine_gnc.config import Section, load_yaml, resolve
-from marine_gnc.kinematics import Rz, Smtrx
+from marine_gnc.core.config import Section, load_yaml, resolve
+from marine_gnc.core.kinematics import Rz, Smtrx
 from marine_gnc.models.thrusters import ThrusterLayout
 
 

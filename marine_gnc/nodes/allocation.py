@@ -37,7 +37,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.loops.allocation import (
     actuator_name, allocation_specs, AllocationLoop, AllocationOutput, VESSEL_SPEC)
 from marine_gnc.loops.base import Refused

@@ -28,10 +28,10 @@ import math
 from pathlib import Path
 import sys
 
-from marine_gnc import jsonout
+from marine_gnc.core import jsonout
 from marine_gnc.runs import analysis
 from marine_gnc.bags import BagError
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.runs import cli
 
 

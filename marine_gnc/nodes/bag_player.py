@@ -42,10 +42,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 
 from marine_gnc.bags import BagError, BagReader, header_stamp_ns
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.bag_recorder import message_class
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 #: the player's parameters (declared in this order; ``--help`` lists them)
 SPECS = (

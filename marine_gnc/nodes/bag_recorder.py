@@ -50,9 +50,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from marine_gnc.bags import (NAMESPACE_KEY, STORAGES, BagError, BagWriteError, BagWriter,
                              header_stamp_ns, qos_profile_dict)
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.nodes import common as c
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 #: the recorder's parameters (declared in this order; ``--help`` lists them)
 SPECS = (

@@ -4,7 +4,7 @@
     capability --level 2 --vessel psv_mmc887 --step 5
     capability --level 3 --directions 0 90 --seeds 1 2 3     # = capability_l3 ...
 
-Level 1 (default) and Level 2 (:mod:`marine_gnc.capability_dnv`): for every environment
+Level 1 (default) and Level 2 (:mod:`marine_gnc.capability.dnv`): for every environment
 direction (0..350 deg, step ``--step``, [2.4.6]) and for the intact vessel, every single
 thruster and every redundancy group of the vessel file (and ``--group`` options), the DP
 capability number (the last row of the weather table whose factored loads the effective
@@ -29,10 +29,11 @@ import csv
 from pathlib import Path
 import sys
 
-from marine_gnc import capability as cap, jsonout
-from marine_gnc import capability_report as rep
-from marine_gnc import dnv_st_0111 as dnv
-from marine_gnc.capability_dnv import DNVCapability, model_for_level2
+from marine_gnc.capability import level1 as cap
+from marine_gnc.core import jsonout
+from marine_gnc.capability import report as rep
+from marine_gnc.capability import dnv_st_0111 as dnv
+from marine_gnc.capability.dnv import DNVCapability, model_for_level2
 from marine_gnc.runs import cli
 
 PROG = 'capability'

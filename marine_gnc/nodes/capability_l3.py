@@ -6,7 +6,7 @@
 Per environment direction (from, relative to the bow, clockwise), bisects the mean wind speed
 of the Beaufort table (Hs, Tp and current from the same row interpolation as Levels 1 and 2)
 with the full closed loop of the ``dp_demo`` stack on the capability vessel (default
-``psv_mmc887``; :mod:`marine_gnc.capability_l3`): the same thrust losses ([3.9]) and failure
+``psv_mmc887``; :mod:`marine_gnc.capability.level3`): the same thrust losses ([3.9]) and failure
 cases as the static levels, the static levels' mean wave drift varying slowly with the wave
 groups, several seeds per condition and a statistic (``--statistic all``: every seed holds;
 ``mean``). Held when, after ``--settle`` s, the true position stays within
@@ -27,7 +27,8 @@ import argparse
 from pathlib import Path
 import sys
 
-from marine_gnc import capability_l3 as l3, jsonout
+from marine_gnc.capability import level3 as l3
+from marine_gnc.core import jsonout
 from marine_gnc.runs import cli
 
 PROG = 'capability_l3'

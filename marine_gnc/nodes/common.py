@@ -2,7 +2,7 @@
 
 A facade: nothing is defined here. The shell is split by job into
 
-- :mod:`marine_gnc.names` - the one rclpy-free table of topic names, frame names and the
+- :mod:`marine_gnc.core.names` - the one rclpy-free table of topic names, frame names and the
   default datum; :mod:`marine_gnc.nodes.qos` - those names with the QoS profiles of each
   kind of topic, the lockstep's profiles and the topic sets the input handling treats apart;
 - :mod:`marine_gnc.nodes.bounds` - byte, sequence and string bounds of every input
@@ -17,10 +17,10 @@ A facade: nothing is defined here. The shell is split by job into
 This is the one adapter between ROS messages and the core's numpy vectors. Inside the stack
 everything is Fossen's NED/FRD (``map_ned``, ``base_link_frd``); at the driver boundary a
 position or body input in REP-103 ENU/FLU (``map``, ``base_link``) is converted by the pure
-decoders of :mod:`marine_gnc.frames` re-exported here (p_enu = (y, x, -z)_ned,
+decoders of :mod:`marine_gnc.core.frames` re-exported here (p_enu = (y, x, -z)_ned,
 v_flu = (u, -v, -w), w_flu = (p, -q, -r), yaw_enu = pi/2 - psi). Without tf2 the frame id is
-the contract: the accepted frames are listed in :data:`marine_gnc.frames.WORLD_FRAMES` and
-:data:`marine_gnc.frames.BODY_FRAMES`, and any other frame id is refused with the frame named
+the contract: the accepted frames are listed in :data:`marine_gnc.core.frames.WORLD_FRAMES` and
+:data:`marine_gnc.core.frames.BODY_FRAMES`, and any other frame id is refused with the frame named
 (an IMU's frame: ``*_frd`` FRD, else FLU).
 
 A new shell name goes into its job's module and, if the node files use it through ``c``,
@@ -32,8 +32,8 @@ from builtin_interfaces.msg import Time  # noqa: F401
 from geometry_msgs.msg import PoseStamped, Quaternion, WrenchStamped  # noqa: F401
 from nav_msgs.msg import Odometry, Path  # noqa: F401
 
-from marine_gnc.config import ConfigError  # noqa: F401
-from marine_gnc.frames import (  # noqa: F401
+from marine_gnc.core.config import ConfigError  # noqa: F401
+from marine_gnc.core.frames import (  # noqa: F401
     attitude_ned, bias_from_wrench, body_vector, covariance6, euler_of, finite,
     imu_attitude_rates, is_frd, is_ned, navsat_to_ned, odom_to_eta_nu, pose_to_eta,
     quat_xyzw, stamp_to_sec, world_position, wrench_to_tau)

@@ -91,12 +91,12 @@ from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from std_srvs.srv import SetBool, Trigger
 
-from marine_gnc import frames
-from marine_gnc.config import ConfigError
+from marine_gnc.core import frames
+from marine_gnc.core.config import ConfigError
 from marine_gnc.loops.base import Refused
 from marine_gnc.loops.dp import VESSEL, DPControlLoop, parameter_specs
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.names import DP_VELOCITY_SETPOINT as VELOCITY_SETPOINT
+from marine_gnc.core.names import DP_VELOCITY_SETPOINT as VELOCITY_SETPOINT
 from marine_gnc.nodes import common as c
 
 #: decoder of state/bias (map_ned or ENU world frame), kept here for old callers

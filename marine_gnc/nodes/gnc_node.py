@@ -33,8 +33,8 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import UInt64
 
 from marine_gnc.bags import header_stamp_ns
-from marine_gnc.config import ConfigError
-from marine_gnc.frames import finite, stamp_to_sec
+from marine_gnc.core.config import ConfigError
+from marine_gnc.core.frames import finite, stamp_to_sec
 from marine_gnc.loops.base import (CLOCK_MISMATCH, ClockCheck, FUTURE_STAMP_TOLERANCE,
                                    MAX_INPUT_RATE, rate_reason, Refused, StampGuard)
 from marine_gnc.loops.datum import DATUM_SPECS, datum_followers, resolve_datum
@@ -45,7 +45,7 @@ from marine_gnc.nodes.qos import (CHEAP_DROP_TOPICS, CLOCK, DIAGNOSTICS, DROP_LO
                                   FUTURE_EXEMPT, LOCKSTEP_QUERY, LOCKSTEP_QUERY_QOS,
                                   LOCKSTEP_REPORT, LOCKSTEP_REPORT_QOS, SIDE_INPUT_BUDGET,
                                   SIDE_TOPICS)
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 Validator = Callable[[Any], 'str | None']
 #: why a held side message was dropped (:meth:`GncNode._hold`)
@@ -532,7 +532,7 @@ class GncNode(Node):
         return value
 
     def declare_spec(self, spec) -> Any:
-        """Declare a :class:`marine_gnc.params.ParamSpec` (descriptor, range, validation as
+        """Declare a :class:`marine_gnc.core.params.ParamSpec` (descriptor, range, validation as
         :meth:`declare`); return its value."""
         return self.declare(spec.name, spec.default, spec.description, lo=spec.lo,
                             hi=spec.hi, choices=spec.choices, validator=spec.validator,

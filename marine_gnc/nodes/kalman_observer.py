@@ -60,12 +60,12 @@ import numpy as np
 from sensor_msgs.msg import Imu, NavSatFix
 from std_srvs.srv import Trigger
 
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.loops.base import Refused
 from marine_gnc.loops.observer import Estimate, observer_params, ObserverLoop
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 #: the ``vessel`` parameter of both observers
 VESSEL = ParamSpec('vessel', 'supply_vessel', 'vessel file in config/vessels/', read_only=True)

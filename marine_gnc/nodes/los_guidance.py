@@ -71,19 +71,19 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import Float64, Int32
 from std_srvs.srv import Trigger
 
-from marine_gnc import frames as gnc_frames
-from marine_gnc.config import ConfigError
+from marine_gnc.core import frames as gnc_frames
+from marine_gnc.core.config import ConfigError
 from marine_gnc.loops.base import Refused
 from marine_gnc.loops.guidance import (VESSEL, GuidanceLoop, GuidanceOutput, flat_route,
                                        guidance_specs, waypoints_param)
-from marine_gnc.names import ACTIVE_LEG, ALONG_TRACK_ERROR
+from marine_gnc.core.names import ACTIVE_LEG, ALONG_TRACK_ERROR
 from marine_gnc.nodes import common as c
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 
 def path_to_waypoints(msg: Path) -> np.ndarray:
     """[North, East] of each pose of a nav_msgs/Path (``map_ned``, empty = NED, ``map`` ENU;
-    any other frame refused: :data:`marine_gnc.frames.WORLD_FRAMES`).
+    any other frame refused: :data:`marine_gnc.core.frames.WORLD_FRAMES`).
 
     The frame is the Path header's, or each pose's own when the header has none. Raises
     ValueError on mixed or body frames; NaN is left for :func:`clean_route` to report.

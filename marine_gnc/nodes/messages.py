@@ -1,9 +1,9 @@
 """Messages of the node shells: the stamp of a message, publishers that note what they
 sent, and the builders of the outgoing messages (odometry, pose, path, wrench).
 
-The decoders of incoming messages are pure and live in :mod:`marine_gnc.frames`; the
+The decoders of incoming messages are pure and live in :mod:`marine_gnc.core.frames`; the
 builders here make rclpy message objects from the core's numpy vectors, in the frames of
-:mod:`marine_gnc.names` (``map_ned``, ``base_link_frd``).
+:mod:`marine_gnc.core.names` (``map_ned``, ``base_link_frd``).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import numpy as np
 from rclpy.publisher import Publisher
 
 from marine_gnc.bags import header_stamp_ns
-from marine_gnc.frames import covariance6, quat_xyzw
-from marine_gnc.names import BASE_FRD, MAP_NED
+from marine_gnc.core.frames import covariance6, quat_xyzw
+from marine_gnc.core.names import BASE_FRD, MAP_NED
 
 
 def stamp_reader(msg_type) -> Callable[[Any], int] | None:

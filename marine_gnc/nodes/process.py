@@ -26,9 +26,9 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.nodes.gnc_node import allowed_text, BUILDING, SHELL_SPECS
-from marine_gnc.params import format_value, parameter_source
+from marine_gnc.core.params import format_value, parameter_source
 
 
 # --------------------------------------------------------------------------- overrides
@@ -149,7 +149,7 @@ def rcl_argument_error(text: str) -> tuple[str, str]:
 def with_source(exc: ConfigError) -> ConfigError:
     """A node's refusal of a start-up parameter (``<parameters>``) with the file (or
     ``-p``) of the command line that gave the value in its place
-    (:func:`marine_gnc.params.parameter_source`); ``exc`` itself when that is not known."""
+    (:func:`marine_gnc.core.params.parameter_source`); ``exc`` itself when that is not known."""
     if exc.file != '<parameters>' or not BUILDING[0]:
         return exc
     source = parameter_source(_ARGS, BUILDING[0], exc.key)

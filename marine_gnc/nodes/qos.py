@@ -1,6 +1,6 @@
 """Topic names and QoS profiles of the node shells.
 
-The names themselves are in the rclpy-free table :mod:`marine_gnc.names` (re-exported here
+The names themselves are in the rclpy-free table :mod:`marine_gnc.core.names` (re-exported here
 for the shells); this module adds what needs rclpy: the QoS profile of each kind of topic,
 the lockstep's profiles, and the topic sets the shell's input handling treats apart
 (:data:`CHEAP_DROP_TOPICS`, :data:`FUTURE_EXEMPT`).
@@ -12,8 +12,8 @@ from rclpy.duration import Duration
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy, qos_profile_sensor_data)
 
-from marine_gnc.frames import DOF3  # noqa: F401 - re-exported for the shells
-from marine_gnc.names import (  # noqa: F401 - re-exported for the shells
+from marine_gnc.core.frames import DOF3  # noqa: F401 - re-exported for the shells
+from marine_gnc.core.names import (  # noqa: F401 - re-exported for the shells
     ACHIEVED_TAU, ACTUATOR_COMMAND, ACTUATOR_HEALTH, AUTOPILOT_DEPTH, AUTOPILOT_HEADING,
     AUTOPILOT_SPEED, BASE_FRD, CLOCK, CONTROL_TAU, CROSS_TRACK_ERROR, DEFAULT_DATUM_LAT,
     DEFAULT_DATUM_LON, DIAGNOSTICS, DP_SETPOINT, DP_VELOCITY_SETPOINT, GNSS, GT_ODOM, GT_WAVE,

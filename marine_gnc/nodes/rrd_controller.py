@@ -53,12 +53,12 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.loops.base import Refused
 from marine_gnc.loops.rrd import node_specs, RRDCommand, RRDLoop
 from marine_gnc.models.craft import load_craft
 from marine_gnc.nodes import common as c
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 #: the shell's own parameters (before the loop's)
 SHELL_SPECS = (

@@ -58,11 +58,11 @@ import yaml
 
 from marine_gnc.runs import analysis
 from marine_gnc.bags import BagWriter, header_stamp_ns, NAMESPACE_KEY, qos_profile_dict
-from marine_gnc.config import ConfigError
+from marine_gnc.core.config import ConfigError
 from marine_gnc.loops.plant import datum_radians, is_craft_vessel
 from marine_gnc.models.craft import load_craft
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.names import ACTIVE_LEG
+from marine_gnc.core.names import ACTIVE_LEG
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.stack import check_parameters, IntraProcess, NODES
 from marine_gnc.runs import cli, use_cases

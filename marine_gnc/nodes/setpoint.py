@@ -34,7 +34,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.nodes import common as c
 from marine_gnc.runs import cli
 

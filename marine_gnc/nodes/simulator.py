@@ -69,7 +69,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, NavSatFix, NavSatStatus
 from std_srvs.srv import Trigger
 
-from marine_gnc.frames import ned_to_fix
+from marine_gnc.core.frames import ned_to_fix
 from marine_gnc.loops.base import Refused
 from marine_gnc.loops.lockstep_driver import Pacer
 from marine_gnc.loops.plant import (
@@ -84,7 +84,7 @@ from marine_gnc.nodes.stepping import spin_until, step_executor, StepExecutor
 __all__ = ['ACTUATOR_STATE', 'Simulator', 'is_craft_vessel', 'main']
 
 # ACTUATOR_STATE: actual actuator positions of a craft (what servo drivers report)
-from marine_gnc.names import ACTUATOR_STATE
+from marine_gnc.core.names import ACTUATOR_STATE
 _LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR,
            3: DiagnosticStatus.STALE}
 

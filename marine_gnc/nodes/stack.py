@@ -39,7 +39,7 @@ from rclpy.subscription import Subscription
 from marine_gnc.bags import zero_cdr_padding
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.stepping import StepExecutor
-from marine_gnc.params import check_values
+from marine_gnc.core.params import check_values
 
 #: node name -> (module under marine_gnc.nodes, class): the nodes a stack can run
 NODES = {

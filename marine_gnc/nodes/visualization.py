@@ -9,7 +9,7 @@ Subscribes (each optional: what arrives is drawn)
     local and volatile publishers alike; a repeated route is ignored): the route.
     ``guidance/active_leg`` (std_msgs/Int32), ``guidance/along_track_error``,
     ``guidance/cross_track_error`` and ``autopilot/heading`` (std_msgs/Float64, reliable):
-    the active leg and the derived LOS point (:mod:`marine_gnc.viz`).
+    the active leg and the derived LOS point (:mod:`marine_gnc.loops.markers`).
     ``guidance/los_point`` (geometry_msgs/PointStamped, ``map_ned``): a LOS point published
     by a guidance node, drawn instead of the derived one while fresh.
     ``actuators/command`` (sensor_msgs/JointState, best effort): one thrust arrow per
@@ -44,9 +44,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64, Int32
 from visualization_msgs.msg import Marker, MarkerArray
 
-from marine_gnc import viz
-from marine_gnc.config import ConfigError
-from marine_gnc.frames import ned_to_enu, odom_eta
+from marine_gnc.loops import markers as viz
+from marine_gnc.core.config import ConfigError
+from marine_gnc.core.frames import ned_to_enu, odom_eta
 from marine_gnc.loops.base import Refused
 from marine_gnc.nodes import common as c
 
@@ -87,7 +87,7 @@ def marker_array(shapes: list, frame_id: str, enu: bool, stamp) -> MarkerArray:
 
 @c.loop_views('scene')
 class VisualizationNode(c.GncNode):
-    """The marker node (a shell around :class:`marine_gnc.viz.MarkerScene`); see the
+    """The marker node (a shell around :class:`marine_gnc.loops.markers.MarkerScene`); see the
     module docstring."""
 
     def __init__(self, **kwargs):

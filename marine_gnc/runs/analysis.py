@@ -26,16 +26,16 @@ import numpy as np
 
 from marine_gnc.metrics import dp as metrics
 from marine_gnc.bags import BagReader
-from marine_gnc.frames import navsat_to_ned, odom_eta, stamp_to_sec
-from marine_gnc.kinematics import Rz, quat_to_euler, ssa
-from marine_gnc.names import (
+from marine_gnc.core.frames import navsat_to_ned, odom_eta, stamp_to_sec
+from marine_gnc.core.kinematics import Rz, quat_to_euler, ssa
+from marine_gnc.core.names import (
     ACTUATOR_COMMAND, AUTOPILOT_HEADING, CROSS_TRACK_ERROR, DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON,
     DP_SETPOINT, GNSS, GT_ODOM, IMU, STATE_ODOM, WAYPOINTS)
 from marine_gnc.runs.scenario import Record, evaluate, plot
 
 RUN_INFO_KEY = 'marine_gnc.run_info'
 
-#: Default local datum (Trondheimsfjorden, radians), from marine_gnc.names.
+#: Default local datum (Trondheimsfjorden, radians), from marine_gnc.core.names.
 DEFAULT_DATUM = (DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON)
 #: Keys of a run's ``criteria`` that configure the evaluation rather than judge it.
 CRITERIA_SETTINGS = ('window', 'observer_start', 'reconverge_time')
@@ -270,7 +270,7 @@ def setpoint_warnings(run: BagRun) -> list[str]:
 
 
 def absent_reason(info: RunInfo, t_last: float | None = None):
-    """``reason(path)`` for :func:`marine_gnc.jsonout.strict`: why a figure of the summary
+    """``reason(path)`` for :func:`marine_gnc.core.jsonout.strict`: why a figure of the summary
     of a run with ``info`` is absent (NaN in memory, ``null`` in ``summary.json``)."""
     crit = info.criteria
     start = crit.get('observer_start', 60.0)

@@ -22,8 +22,8 @@ import time
 import numpy as np
 import yaml
 
-from marine_gnc import jsonout
-from marine_gnc.config import ConfigError
+from marine_gnc.core import jsonout
+from marine_gnc.core.config import ConfigError
 from marine_gnc.runs import analysis
 from marine_gnc.loops.datum import datum_radians
 from marine_gnc.runs import cli

@@ -51,8 +51,8 @@ from typing import Any
 
 import numpy as np
 
-from marine_gnc import jsonout
-from marine_gnc.config import ConfigError, load_yaml, resolve, Section
+from marine_gnc.core import jsonout
+from marine_gnc.core.config import ConfigError, load_yaml, resolve, Section
 from marine_gnc.runs import cli
 from marine_gnc.runs.dp_stack import OBSERVERS
 from marine_gnc.runs.scenario import load_scenario
@@ -383,7 +383,7 @@ def _one_line(exc: BaseException, n: int = 300) -> str:
 
 def _flat(s: dict) -> dict:
     """The summary figures as flat columns (``dp.position_error_p95``, ...); an absent
-    figure (NaN in memory, ``null`` in a summary.json: :mod:`marine_gnc.jsonout`) is NaN."""
+    figure (NaN in memory, ``null`` in a summary.json: :mod:`marine_gnc.core.jsonout`) is NaN."""
     out: dict[str, Any] = {'pass': bool(s.get('pass'))}
     for sec in ('dp', 'observer', 'actuators'):
         for k, v in (s.get(sec) or {}).items():
@@ -403,7 +403,7 @@ def _flat(s: dict) -> dict:
 
 def _absent_as_nan(row: dict) -> dict:
     """A row of ``cases.jsonl`` as it was in memory: an absent figure (``null`` with
-    ``<key>_reason``, :mod:`marine_gnc.jsonout`) back to NaN, the reason dropped."""
+    ``<key>_reason``, :mod:`marine_gnc.core.jsonout`) back to NaN, the reason dropped."""
     out = dict(row)
     for k in [k for k in row if k.endswith('_reason')]:
         base = k[:-len('_reason')]

@@ -11,7 +11,7 @@ import functools
 import hashlib
 from pathlib import Path
 
-from marine_gnc.config import config_dir
+from marine_gnc.core.config import config_dir
 
 
 @functools.lru_cache(maxsize=1)

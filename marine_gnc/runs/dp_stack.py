@@ -3,7 +3,7 @@
 :class:`DPStack` runs the four loop objects the ``simulator``, ``kalman_observer`` (or
 ``passive_observer``), ``dp_controller`` and ``allocation`` nodes run, wired as the
 four-process lockstep run wires them, and passes every value through what the ROS interface
-does to it (:mod:`marine_gnc.frames`: stamps rounded to the nanosecond, the GNSS fix through
+does to it (:mod:`marine_gnc.core.frames`: stamps rounded to the nanosecond, the GNSS fix through
 latitude/longitude in degrees, headings through quaternions). A seeded run therefore gives the
 same trajectory as the four-process lockstep run, bit for bit (``test/test_dp_stack.py``
 against the golden runs), at a fraction of the cost: no DDS, no processes.
@@ -25,8 +25,8 @@ from typing import Callable
 
 import numpy as np
 
-from marine_gnc import frames
-from marine_gnc.config import ConfigError
+from marine_gnc.core import frames
+from marine_gnc.core.config import ConfigError
 from marine_gnc.loops import dp as dp_loop
 from marine_gnc.loops.allocation import AllocationLoop
 from marine_gnc.loops.base import Refused
@@ -34,14 +34,14 @@ from marine_gnc.loops.dp import DPControlLoop
 from marine_gnc.loops.observer import ObserverLoop
 from marine_gnc.loops.plant import make_plant_loop, PeriodOutput
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.names import (ACHIEVED_TAU, ACTUATOR_COMMAND, CONTROL_TAU, DEFAULT_DATUM_LAT,
-                              DEFAULT_DATUM_LON, GNSS, GT_ODOM, IMU, STATE_ODOM)
-from marine_gnc.params import defaults
+from marine_gnc.core.names import (ACHIEVED_TAU, ACTUATOR_COMMAND, CONTROL_TAU, DEFAULT_DATUM_LAT,
+                                   DEFAULT_DATUM_LON, GNSS, GT_ODOM, IMU, STATE_ODOM)
+from marine_gnc.core.params import defaults
 
 #: observer node -> estimator of the observer registry
 OBSERVERS = {'kalman_observer': 'kalman', 'passive_observer': 'passive'}
 
-#: default datum of map_ned (radians), as the nodes declare it (from marine_gnc.names)
+#: default datum of map_ned (radians), as the nodes declare it (from marine_gnc.core.names)
 DEFAULT_DATUM = (DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON)
 
 

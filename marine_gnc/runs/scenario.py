@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from marine_gnc.metrics import dp as metrics
-from marine_gnc.config import Section, load_yaml, resolve
-from marine_gnc.kinematics import ssa
-from marine_gnc.names import (ACTIVE_LEG, AUTOPILOT_DEPTH, AUTOPILOT_HEADING, AUTOPILOT_SPEED,
-                              GT_ODOM, WAYPOINTS)
+from marine_gnc.core.config import Section, load_yaml, resolve
+from marine_gnc.core.kinematics import ssa
+from marine_gnc.core.names import (ACTIVE_LEG, AUTOPILOT_DEPTH, AUTOPILOT_HEADING, AUTOPILOT_SPEED,
+                                   GT_ODOM, WAYPOINTS)
 
 KNOWN_NODES = ('simulator', 'kalman_observer', 'passive_observer', 'dp_controller', 'allocation',
                'autopilot', 'los_guidance', 'rrd_controller')

@@ -29,8 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from marine_gnc.config import ConfigError, config_dir, load_yaml
-from marine_gnc.names import CLOCK, GT_ODOM, STATE_ODOM
+from marine_gnc.core.config import ConfigError, config_dir, load_yaml
+from marine_gnc.core.names import CLOCK, GT_ODOM, STATE_ODOM
 
 #: section keys of a parameter file: every node, and one node in any namespace
 ALL_NODES = '/**'

@@ -13,7 +13,7 @@ from marine_gnc.control.heading.base import HeadingLaw
 from marine_gnc.control.heading.design import craft_actuators
 from marine_gnc.control.heading.speed import SpeedPI
 from marine_gnc.control.reference import AutopilotReference
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.models.craft import ActuatorServo, rk4
 
 

@@ -21,7 +21,7 @@ from typing import Sequence
 import numpy as np
 
 from marine_gnc.environment import Current
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.models.craft import ActuatorServo, Craft, Disturbance, rk4
 from marine_gnc.sim.sensors import Gnss, Gyrocompass, RateGyro
 from marine_gnc.sim.vessel import EnvironmentSettings

@@ -19,9 +19,9 @@ import math
 import numpy as np
 
 from marine_gnc.control.rrd import FinPair, RollDampingController
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.models.craft import ActuatorServo, rk4
-from marine_gnc.validation import shaped_array
+from marine_gnc.core.validation import shaped_array
 
 
 def Servo(u_max, rate_max) -> ActuatorServo:

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from marine_gnc.kinematics import Rz, ssa
+from marine_gnc.core.kinematics import Rz, ssa
 
 
 @dataclass

@@ -15,7 +15,7 @@ import numpy as np
 from marine_gnc.environment import Current, WaveMotion, Wind
 from marine_gnc.environment.waves import wave_drift_force_floats
 from marine_gnc.environment.wind import relative_wind_body, wind_force_floats
-from marine_gnc.kinematics import Rz
+from marine_gnc.core.kinematics import Rz
 from marine_gnc.models.thrusters import ThrusterDynamics
 from marine_gnc.models.vessel import VesselModel
 from marine_gnc.sim.sensors import Gnss, Gyrocompass, RateGyro

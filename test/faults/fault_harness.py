@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 from marine_gnc.runs.dp_stack import DPStack, SETPOINT_LEAD
 
 PERIOD = 0.1

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from fault_harness import DPLoop, SETPOINT
-from marine_gnc.kinematics import ssa
+from marine_gnc.core.kinematics import ssa
 
 FAULT_AT = 250.0
 

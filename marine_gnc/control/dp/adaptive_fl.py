@@ -53,8 +53,8 @@ import math
 import numpy as np
 
 from marine_gnc.control.dp.base import DPLaw, _positive, _S, _vec3
-from marine_gnc.kinematics import Rz
-from marine_gnc.params import ParamSpec, n_values
+from marine_gnc.core.kinematics import Rz
+from marine_gnc.core.params import ParamSpec, n_values
 
 #: the model parameters theta of (13.215), in the order of :func:`regressor`
 THETA_NAMES = ('M11', 'M22', 'M23', 'M33', 'D11', 'D22', 'D23', 'D32', 'D33', 'k_nl')

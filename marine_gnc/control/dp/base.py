@@ -7,13 +7,13 @@ force tau = [X, Y, N] in BODY, saturated per DOF if ``tau_max`` is set. Anti-win
 integrator is frozen while the command is saturated and integrating would push it further
 into the limit, and the integral force is clamped to ``tau_max``.
 
-Every law declares its parameters (``PARAMS``, :class:`marine_gnc.params.ParamSpec` rows of
+Every law declares its parameters (``PARAMS``, :class:`marine_gnc.core.params.ParamSpec` rows of
 the ``dp_controller`` node) and builds itself from their values (:meth:`DPLaw.from_params`).
 This module imports no law; the registry of all DP laws is
 :mod:`marine_gnc.control.dp.registry`.
 
 The input checks here (:func:`_vec3`, :func:`_positive`) are not those of
-:mod:`marine_gnc.validation`: their refusal texts (``eta must have 3 elements (surge, sway,
+:mod:`marine_gnc.core.validation`: their refusal texts (``eta must have 3 elements (surge, sway,
 yaw)``, ``reference_wn must be positive and finite``) are what the laws' callers and tests
 see.
 """
@@ -24,9 +24,9 @@ import math
 
 import numpy as np
 
-from marine_gnc.kinematics import Rz, ssa
-from marine_gnc.params import ParamSpec
-from marine_gnc.validation import as_number
+from marine_gnc.core.kinematics import Rz, ssa
+from marine_gnc.core.params import ParamSpec
+from marine_gnc.core.validation import as_number
 
 
 # ----------------------------------------------------------------------------- validation

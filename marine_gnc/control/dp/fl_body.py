@@ -41,8 +41,8 @@ import numpy as np
 
 from marine_gnc.control.dp.base import _S, _vec3
 from marine_gnc.control.dp.fl_ned import ModelFeedbackLaw
-from marine_gnc.kinematics import Rz
-from marine_gnc.params import ParamSpec, n_values
+from marine_gnc.core.kinematics import Rz
+from marine_gnc.core.params import ParamSpec, n_values
 
 #: ``fl_body.*``
 FL_BODY_PARAMS = (

@@ -32,8 +32,8 @@ import math
 import numpy as np
 
 from marine_gnc.control.dp.base import DPLaw, _S, _vec3
-from marine_gnc.kinematics import Rz
-from marine_gnc.params import ParamSpec, n_values
+from marine_gnc.core.kinematics import Rz
+from marine_gnc.core.params import ParamSpec, n_values
 
 #: ``fl_ned.*``
 FL_NED_PARAMS = (

@@ -12,8 +12,8 @@ import numpy as np
 
 from marine_gnc.control.dp.base import DPLaw, _vec3
 from marine_gnc.control.lq import ctrb, dp_lq_model, lqr, rank
-from marine_gnc.kinematics import Rz, ssa
-from marine_gnc.params import ParamSpec, n_values
+from marine_gnc.core.kinematics import Rz, ssa
+from marine_gnc.core.params import ParamSpec, n_values
 
 #: ``lqr.*``: LQ by Bryson's rule
 LQR_PARAMS = (

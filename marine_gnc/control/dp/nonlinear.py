@@ -31,8 +31,8 @@ import numpy as np
 
 from marine_gnc.control.dp.base import DPLaw, _positive, _S, _vec3, gain_matrix, gain_param
 from marine_gnc.control.dp.pid import PIDLaw
-from marine_gnc.kinematics import Rz, ssa
-from marine_gnc.params import ParamSpec, n_values
+from marine_gnc.core.kinematics import Rz, ssa
+from marine_gnc.core.params import ParamSpec, n_values
 
 #: ``backstepping.*``: backstepping (13.406) and acceleration feedback (13.439)
 BACKSTEPPING_PARAMS = (

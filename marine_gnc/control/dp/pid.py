@@ -13,8 +13,8 @@ import math
 import numpy as np
 
 from marine_gnc.control.dp.base import DPLaw, _vec3, gain_param, pid_gain
-from marine_gnc.kinematics import Rz, ssa
-from marine_gnc.params import ParamSpec, n_values
+from marine_gnc.core.kinematics import Rz, ssa
+from marine_gnc.core.params import ParamSpec, n_values
 
 
 def pole_placement_gains(M, D, wn=0.08, zeta=1.0, ki_ratio=0.1):

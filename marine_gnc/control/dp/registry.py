@@ -1,7 +1,7 @@
-"""The registry of the DP laws: one :class:`marine_gnc.params.Registry` ``DP``.
+"""The registry of the DP laws: one :class:`marine_gnc.core.params.Registry` ``DP``.
 
 Every law class has a ``name``, a ``summary`` (for the ``law`` parameter's description), its
-node parameters ``PARAMS`` (:class:`marine_gnc.params.ParamSpec`), ``from_params(vessel,
+node parameters ``PARAMS`` (:class:`marine_gnc.core.params.ParamSpec`), ``from_params(vessel,
 values)`` and ``continue_from(old, psi)`` (bumpless take-over). This module imports the law
 classes and registers them below with ``REGISTRY.register`` (the decorator of the other
 families, applied here), one line per law, in the order the ``dp_controller`` node offers
@@ -23,7 +23,7 @@ from marine_gnc.control.dp.nonlinear import (BacksteppingAccelLaw, BacksteppingL
                                              WOPCLaw)
 from marine_gnc.control.dp.pid import PIDLaw
 from marine_gnc.control.dp.wohc import WOHCLaw
-from marine_gnc.params import Registry
+from marine_gnc.core.params import Registry
 
 #: the DP laws by name, in the order the node offers them (one line per law)
 REGISTRY = Registry('DP')

@@ -60,8 +60,8 @@ import numpy as np
 
 from marine_gnc.control.dp.base import DPLaw, _positive, _vec3
 from marine_gnc.control.dp.pid import PIDLaw
-from marine_gnc.kinematics import ssa
-from marine_gnc.params import ParamSpec, n_values
+from marine_gnc.core.kinematics import ssa
+from marine_gnc.core.params import ParamSpec, n_values
 
 #: ``wohc.*``
 WOHC_PARAMS = (

@@ -38,7 +38,7 @@ Elsewhere: the heading reference model :class:`marine_gnc.control.reference.Auto
 :func:`marine_gnc.sim.autopilot.closed_loop`, the depth laws in
 :mod:`marine_gnc.control.depth`.
 
-Laws (registered in :data:`HEADING_LAWS`, a :class:`marine_gnc.params.Registry`; each
+Laws (registered in :data:`HEADING_LAWS`, a :class:`marine_gnc.core.params.Registry`; each
 class declares its parameters as ``PARAMS`` and is built by ``from_params(design, values)``
 from an :class:`AutopilotDesign`; :data:`LAWS` are those on a :class:`HeadingModel`):
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 from marine_gnc.control.heading.base import HEADING_LAWS, HeadingLaw, number
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 
 @HEADING_LAWS.register

@@ -14,7 +14,7 @@ import numpy as np
 from marine_gnc.control.heading.base import HEADING_LAWS, MODEL_PARAMS, HeadingModel
 from marine_gnc.models.craft import rk4
 from marine_gnc.models.nomoto import identify, second_order
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 
 def craft_actuators(craft) -> tuple[int, int | None]:

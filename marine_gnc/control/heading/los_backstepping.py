@@ -10,7 +10,7 @@ import numpy as np
 
 from marine_gnc.control.heading.base import DELTA_MAX, HEADING_LAWS
 from marine_gnc.control.path_following import M_CS2, N_CS2, LosBackstepping
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 
 @HEADING_LAWS.register

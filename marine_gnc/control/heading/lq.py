@@ -11,7 +11,7 @@ import numpy as np
 
 from marine_gnc.control.heading.base import HEADING_LAWS, HeadingLaw, number
 from marine_gnc.control.lq import lqtracker
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 
 #: Steering criteria (lambda1 [s^2], lambda2) of Section 13.1.4. Koyama: lambda2 8-10

@@ -11,7 +11,7 @@ import numpy as np
 
 from marine_gnc.control.heading.base import HEADING_LAWS, HeadingLaw, number
 from marine_gnc.control.pole_placement import acker
-from marine_gnc.params import ParamSpec
+from marine_gnc.core.params import ParamSpec
 
 
 def _switch(kind: str) -> Callable[[float], float]:

@@ -2,14 +2,14 @@
 PI, what the autopilot loop runs) and :class:`SpeedFeedbackLinearization` (13.197)-(13.203).
 
 Here rather than in a module of their own because they share the heading laws' checks
-(:func:`marine_gnc.validation.number`) and run beside them in the autopilot.
+(:func:`marine_gnc.core.validation.number`) and run beside them in the autopilot.
 """
 
 from __future__ import annotations
 
 import math
 
-from marine_gnc.validation import number
+from marine_gnc.core.validation import number
 
 
 class SpeedPI:

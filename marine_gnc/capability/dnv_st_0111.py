@@ -1,7 +1,7 @@
 """DNV-ST-0111 (Edition December 2021) DP capability: the standard's formulas and thrust balance.
 
 Level 1 is prescriptive ([3.2.1]: the formulas "shall be strictly followed"): the environment
-of Table 2-1 per Beaufort number (:class:`marine_gnc.capability.BeaufortTable`), the wind,
+of Table 2-1 per Beaufort number (:class:`marine_gnc.capability.level1.BeaufortTable`), the wind,
 current and wave-drift loads of [3.5]-[3.7] from the vessel's main particulars, summed and
 multiplied by the dynamic factor 1.25 ([3.2.2]), against the effective thrust of [3.9]
 (nominal thrust from power and propeller diameter, Tables 3-1 to 3-4; miscellaneous loss
@@ -35,7 +35,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from scipy.optimize import linprog
 
-from marine_gnc.config import Section, load_yaml, resolve
+from marine_gnc.core.config import Section, load_yaml, resolve
 
 #: Air and sea water density (kg/m^3), [3.5] and [3.6].
 RHO_AIR = 1.226

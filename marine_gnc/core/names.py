@@ -6,8 +6,8 @@ topics there); ``/diagnostics`` and ``/clock`` are absolute, as ROS has them (a 
 vessel remaps ``/clock`` to its own, see :mod:`marine_gnc.runs.use_cases`).
 
 Inside the stack everything is Fossen's NED/FRD (``map_ned``, ``base_link_frd``); the
-frames accepted at the driver boundary are listed in :data:`marine_gnc.frames.WORLD_FRAMES`
-and :data:`marine_gnc.frames.BODY_FRAMES`. The QoS of each topic is in
+frames accepted at the driver boundary are listed in :data:`marine_gnc.core.frames.WORLD_FRAMES`
+and :data:`marine_gnc.core.frames.BODY_FRAMES`. The QoS of each topic is in
 :mod:`marine_gnc.nodes.qos` (it needs rclpy).
 """
 

@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from marine_gnc.capability import INTACT, Level1Result
+from marine_gnc.capability.level1 import INTACT, Level1Result
 
 
 def notation(result: Level1Result) -> str:

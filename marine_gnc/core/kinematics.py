@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from marine_gnc.validation import finite_array, finite_scalar
+from marine_gnc.core.validation import finite_array, finite_scalar
 
 #: WGS-84 semi-major axis (m) and flattening.
 WGS84_A = 6378137.0

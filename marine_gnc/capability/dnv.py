@@ -2,14 +2,14 @@
 
 :class:`DNVCapability` runs, for every environment direction and every case (intact, each
 thruster, each redundancy group of the vessel file), the static balance of the factored loads
-against the effective thrust (:mod:`marine_gnc.dnv_st_0111`):
+against the effective thrust (:mod:`marine_gnc.capability.dnv_st_0111`):
 
 * Level 1 ([3]): the standard's load formulas [3.5]-[3.7] from the main particulars, the
   environment of Table 2-1 row by row; the DP capability number of a direction is the last row
   that balances, counted up from Beaufort 1 ([2.4.4]).
 * Level 2 ([4]): the same balance with the vessel's own load models -- the project's wind
   coefficients (Fossen 2021, Section 10.1) and the hull's current loads
-  (:func:`marine_gnc.capability.environmental_loads`), the mean wave drift from the vessel
+  (:func:`marine_gnc.capability.level1.environmental_loads`), the mean wave drift from the vessel
   file's drift coefficients (``dp.wave_drift``: per Hs^2, by Tp and direction) or, where the
   file has none, the Level 1 formula [3.7] (stated in the result's settings).
 
@@ -17,7 +17,7 @@ Both use the same thrust: nominal thrust [3.9.2], beta_misc [3.9.3] times beta_v
 the weather and direction, forbidden sectors [3.11.2] and flushing sectors [3.11.3] of the
 working thrusters, and the usable power of each working redundancy group [3.12.3]. Between the
 rows of the weather table the weather is interpolated in the wind speed
-(:meth:`marine_gnc.capability.BeaufortTable.weather`) to report a continuous limiting wind
+(:meth:`marine_gnc.capability.level1.BeaufortTable.weather`) to report a continuous limiting wind
 speed (this package's choice, for the polar plot and for comparing the levels); the numbers
 come from the rows only.
 """
@@ -29,10 +29,10 @@ from typing import Sequence
 
 import numpy as np
 
-from marine_gnc import dnv_st_0111 as dnv
-from marine_gnc.capability import (BeaufortTable, directions, INTACT, Level1Result, Weather,
-                                   environmental_loads, load_beaufort)
-from marine_gnc.config import Section, load_yaml
+from marine_gnc.capability import dnv_st_0111 as dnv
+from marine_gnc.capability.level1 import (BeaufortTable, directions, INTACT, Level1Result, Weather,
+                                          environmental_loads, load_beaufort)
+from marine_gnc.core.config import Section, load_yaml
 
 LEVELS = (1, 2)
 
@@ -308,7 +308,7 @@ def model_for_level2(name: str):
     current load it gives 3.7 times the standard's beam load at 0.75 m/s (issue 27).
     """
     from dataclasses import replace
-    from marine_gnc.config import resolve
+    from marine_gnc.core.config import resolve
     from marine_gnc.models.vessel import load_vessel
     model = load_vessel(name)
     model = replace(model, D_lin=np.zeros((3, 3)))

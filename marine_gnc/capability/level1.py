@@ -1,10 +1,10 @@
 """DP capability: the weather table, the result and issue 12's model balance.
 
 :class:`BeaufortTable` (Table 2-1 of DNV-ST-0111) and :class:`Level1Result` serve every level;
-the DNV-ST-0111 Level 1 and 2 analyses themselves are :mod:`marine_gnc.capability_dnv` (the
-standard's formulas in :mod:`marine_gnc.dnv_st_0111`). :class:`Level1` below is the model
-balance of issue 12, kept as a library class: the project's load models against the thruster
-limits, without the standard's formulas or thrust losses (not a Level 1 number; see
+the DNV-ST-0111 Level 1 and 2 analyses themselves are :mod:`marine_gnc.capability.dnv` (the
+standard's formulas in :mod:`marine_gnc.capability.dnv_st_0111`). :class:`Level1` below is
+the model balance of issue 12, kept as a library class: the project's load models against the
+thruster limits, without the standard's formulas or thrust losses (not a Level 1 number; see
 doc/capability.md).
 
 For an environment direction beta (wind, waves and current all coming *from* beta relative to
@@ -53,7 +53,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from marine_gnc.allocation.thrust_allocation import ThrustAllocator
-from marine_gnc.config import Section, load_yaml, resolve
+from marine_gnc.core.config import Section, load_yaml, resolve
 from marine_gnc.environment import wave_drift_force, wind_force
 from marine_gnc.models.thrusters import ThrusterLayout
 from marine_gnc.models.vessel import VesselModel
@@ -365,7 +365,7 @@ class Level1Result:
         Utilisation, dynamic factor, wave drift coefficient, search parameters, vessel.
     numbers : dict, optional
         Case name -> DP capability number per direction counted on the table's rows (the
-        DNV-ST-0111 analyses, :mod:`marine_gnc.capability_dnv`); None: from the limits.
+        DNV-ST-0111 analyses, :mod:`marine_gnc.capability.dnv`); None: from the limits.
     level : int
         The DNV-ST-0111 level of the analysis (1 or 2).
     """

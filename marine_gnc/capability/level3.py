@@ -2,17 +2,17 @@
 
 For an environment direction beta (wind, waves and current all coming *from* beta relative to
 the bow, clockwise: 0 = head-on, 90 deg = from starboard, the convention of
-:mod:`marine_gnc.capability`) and a weather severity -- the mean wind speed V, with Hs, Tp and
-current speed from the same Beaufort table interpolation as Levels 1 and 2
-(:meth:`marine_gnc.capability.BeaufortTable.weather`) -- one simulation runs the whole DP loop
-in one process (:class:`marine_gnc.runs.dp_stack.DPStack` of the ``dp_demo`` scenario: plant in
-waves, Kalman observer, DP law, thrust allocation) on the capability vessel (default
+:mod:`marine_gnc.capability.level1`) and a weather severity -- the mean wind speed V, with Hs,
+Tp and current speed from the same Beaufort table interpolation as Levels 1 and 2
+(:meth:`marine_gnc.capability.level1.BeaufortTable.weather`) -- one simulation runs the whole DP
+loop in one process (:class:`marine_gnc.runs.dp_stack.DPStack` of the ``dp_demo`` scenario:
+plant in waves, Kalman observer, DP law, thrust allocation) on the capability vessel (default
 ``psv_mmc887``, the vessel of Levels 1 and 2) with the timeline emptied and the setpoint held at
 the initial pose at a fixed heading 0 (the environment is turned, not the vessel: the heading an
 operator would choose is not searched). The GNSS dropout of ``dp_demo`` is switched off; the
 slowly varying current and wind and the gusts keep the simulator's defaults.
 
-Consistent with Levels 1 and 2 (:mod:`marine_gnc.capability_dnv`):
+Consistent with Levels 1 and 2 (:mod:`marine_gnc.capability.dnv`):
 
 * thrust losses: every thruster's max thrust (plant and allocation) is scaled by the
   beta_T = beta_misc x beta_vent of [3.9] at the weather and direction (``losses``);
@@ -55,8 +55,8 @@ from typing import Sequence
 
 import numpy as np
 
-from marine_gnc.capability import BeaufortTable, INTACT, load_beaufort
-from marine_gnc.config import load_yaml
+from marine_gnc.capability.level1 import BeaufortTable, INTACT, load_beaufort
+from marine_gnc.core.config import load_yaml
 
 #: Defaults of the criterion and the search (stated in doc/capability.md).
 DEFAULT_SETTLE = 300.0
@@ -189,8 +189,8 @@ def static_terms(vessel: str, direction_deg: float, wind_speed: float,
     """The thrust loss factor per thruster ([3.9.5]) and the mean drift per Hs^2 (N/m^2) of
     the static levels for one weather and direction (the [3.7] formula, or the vessel's
     drift table when it has one)."""
-    from marine_gnc import dnv_st_0111 as dnv
-    from marine_gnc.capability_dnv import DNVCapability, model_for_level2
+    from marine_gnc.capability import dnv_st_0111 as dnv
+    from marine_gnc.capability.dnv import DNVCapability, model_for_level2
     dpv = dnv.load_dp_vessel(vessel, 3)
     model, drift = model_for_level2(vessel)
     eng = DNVCapability(dpv, 2, table, model=model, drift=drift)
@@ -205,7 +205,7 @@ def scaled_vessel_file(vessel: str, beta: dict, folder: str) -> str:
     """A copy of the vessel YAML with each thruster's max thrust and rate limit times its
     beta_T (the losses of [3.9] in the plant and the allocation); returns its path."""
     import yaml
-    from marine_gnc.config import resolve
+    from marine_gnc.core.config import resolve
     raw = load_yaml(resolve('vessels', vessel))
     for t in raw.get('thrusters', []):
         k = float(beta.get(t.get('name'), 1.0))
@@ -240,7 +240,7 @@ def simulate(direction_deg: float, wind_speed: float, settings: Level3Settings,
     """
     import shutil
     import tempfile
-    from marine_gnc.kinematics import ssa
+    from marine_gnc.core.kinematics import ssa
     from marine_gnc.runs.dp_stack import scenario_stack
     from marine_gnc.runs.scenario import load_scenario
 
@@ -556,10 +556,10 @@ def static_limits(directions_deg: Sequence[float], vessel: str = DEFAULT_VESSEL,
 
     Returns
     -------
-    marine_gnc.capability.Level1Result
+    marine_gnc.capability.level1.Level1Result
     """
-    from marine_gnc import dnv_st_0111 as dnv
-    from marine_gnc.capability_dnv import DNVCapability, model_for_level2
+    from marine_gnc.capability import dnv_st_0111 as dnv
+    from marine_gnc.capability.dnv import DNVCapability, model_for_level2
     model, drift = model_for_level2(vessel) if level == 2 else (None, None)
     eng = DNVCapability(dnv.load_dp_vessel(vessel, level), level, table, model=model,
                         drift=drift)
@@ -576,8 +576,8 @@ def case_actuators(case: str, vessel: str = DEFAULT_VESSEL) -> tuple[str, ...]:
         Unknown case (the message lists the known ones); ConfigError for a vessel without
         DNV data.
     """
-    from marine_gnc import dnv_st_0111 as dnv
-    from marine_gnc.capability_dnv import DNVCapability
+    from marine_gnc.capability import dnv_st_0111 as dnv
+    from marine_gnc.capability.dnv import DNVCapability
     eng = DNVCapability(dnv.load_dp_vessel(vessel, 3), 1)
     if case not in eng.case_failed:
         raise ValueError(f'unknown case "{case}"; known: {", ".join(eng.cases)}')
@@ -593,11 +593,11 @@ def plot(result: Level3Result, path: Path, static=None, title: str = '') -> None
     result : Level3Result
     path : Path
         PNG file written.
-    static : marine_gnc.capability.Level1Result, optional
+    static : marine_gnc.capability.level1.Level1Result, optional
         The Level 2 (or 1) result of the case (any directions), drawn as the envelope.
     title : str
     """
-    from marine_gnc import capability_report as rep
+    from marine_gnc.capability import report as rep
     s = result.settings
     case = s.case
     trip = f', failure at {s.failure_at:g} s' if s.failure_at is not None else ''
@@ -612,7 +612,7 @@ def plot(result: Level3Result, path: Path, static=None, title: str = '') -> None
                       'Level 3: holds the last table row (not searched above)',
                       {'marker': 's', 'mfc': 'none', 'mec': 'tab:red', 'ms': 12}))
     if static is None:
-        from marine_gnc.capability import Level1Result
+        from marine_gnc.capability.level1 import Level1Result
         d = np.asarray(result.directions_deg, float)
         kind = 'intact' if case == INTACT else 'group'
         static = Level1Result(d, {case: np.zeros(d.size)}, {case: np.zeros(d.size, bool)},

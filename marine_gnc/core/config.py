@@ -41,7 +41,7 @@ class ConfigError(ValueError):
 
 def config_dir() -> Path:
     """Directory holding ``vessels/``, ``scenarios/`` and the node parameter files."""
-    here = Path(__file__).resolve().parent.parent / 'config'
+    here = Path(__file__).resolve().parents[2] / 'config'
     if (here / 'vessels').is_dir():     # source tree (venv runs, tests)
         return here
     try:

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from marine_gnc.kinematics import euler_to_quat, llh_to_ned, ned_to_llh, quat_to_rotation
-from marine_gnc.names import (  # noqa: F401 - frames.MAP_NED, ... for its users
+from marine_gnc.core.kinematics import euler_to_quat, llh_to_ned, ned_to_llh, quat_to_rotation
+from marine_gnc.core.names import (  # noqa: F401 - frames.MAP_NED, ... for its users
     BASE_FRD, GNSS_LINK, IMU_FRD, MAP_NED)
 
 #: index of surge, sway, yaw in a 6-DOF vector / a 6x6 ROS covariance (x, y, z, roll, pitch, yaw)

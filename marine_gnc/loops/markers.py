@@ -4,7 +4,7 @@ Pure numpy (no rclpy, no message packages). :class:`MarkerScene` takes the decod
 the node (poses as eta = [N, E, psi], the route as [North, East] points, the guidance outputs,
 the actuator command) and returns :class:`Shape` rows: a marker's namespace, id, kind and its
 points in ``map_ned`` coordinates (x North, y East, z Down). The node turns each row into a
-``visualization_msgs/Marker`` and, through :func:`marine_gnc.frames.ned_to_enu`, into its ENU
+``visualization_msgs/Marker`` and, through :func:`marine_gnc.core.frames.ned_to_enu`, into its ENU
 copy for RViz's default ``map`` frame.
 
 Geometry
@@ -36,18 +36,18 @@ from typing import Any
 
 import numpy as np
 
-from marine_gnc.config import Section, load_yaml, resolve
+from marine_gnc.core.config import Section, load_yaml, resolve
 from marine_gnc.guidance.los import Route, clean_route
-from marine_gnc.kinematics import R2, ssa
+from marine_gnc.core.kinematics import R2, ssa
 from marine_gnc.loops.base import OK, WARN, Loop, Status
 from marine_gnc.models.thrusters import ThrusterLayout
-from marine_gnc.names import (  # noqa: F401 - viz.MARKERS, viz.MARKERS_ENU for the node
+from marine_gnc.core.names import (  # noqa: F401 - viz.MARKERS, viz.MARKERS_ENU for the node
     ACTIVE_LEG, ACTUATOR_COMMAND, ALONG_TRACK_ERROR, AUTOPILOT_HEADING, CROSS_TRACK_ERROR,
     DP_SETPOINT, GT_ODOM, LOS_POINT, MARKERS, MARKERS_ENU, STATE_ODOM, WAYPOINTS)
-from marine_gnc.params import ParamSpec, check_values
+from marine_gnc.core.params import ParamSpec, check_values
 
 # --------------------------------------------------------------------------- topics
-# From marine_gnc.names: the inputs (relative names, remappable); LOS_POINT, a LOS point of a
+# From marine_gnc.core.names: the inputs (relative names, remappable); LOS_POINT, a LOS point of a
 # guidance node (geometry_msgs/PointStamped), is used instead of the derived one while fresh;
 # the node publishes on MARKERS and MARKERS_ENU (visualization_msgs/MarkerArray).
 
