@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections import deque
 import importlib
+import inspect
 import sys
 import threading
 from threading import get_ident
@@ -34,7 +35,6 @@ import time
 import rclpy
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
-from rclpy.subscription import Subscription
 
 from marine_gnc.bags import zero_cdr_padding
 from marine_gnc.nodes import common as c
@@ -130,6 +130,17 @@ def _compatible(pub_qos, sub_qos) -> bool:
                 and pub_qos.durability != DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def _message_only(callback) -> bool:
+    """Does ``callback`` take the message alone (not ``(msg, info)``)? rclpy's own rule
+    (``Subscription.callback``), read from the public callback, not its private
+    ``_callback_type``: only those can be handed a message object here."""
+    try:
+        inspect.signature(callback).bind(object())
+    except TypeError:
+        return False
+    return True
+
+
 class IntraProcess(StepExecutor):
     """Executor of a stack: hands messages between the stack's own nodes without DDS.
 
@@ -212,7 +223,7 @@ class IntraProcess(StepExecutor):
         subs: dict[str, list] = {}
         for node in self.nodes:
             for sub in node.subscriptions:
-                if sub._callback_type == Subscription.CallbackType.MessageOnly:
+                if _message_only(sub.callback):
                     subs.setdefault(sub.topic_name, []).append(sub)
         routed = 0
         for node in self.nodes:
