@@ -42,6 +42,7 @@ import pytest
 import yaml
 
 from marine_gnc import bags
+from marine_gnc.bags import recovery as bag_recovery, writer as bag_writer
 from marine_gnc.bags import BagError, BagReader, BagWriter, qos_profile_dict, recover_bag
 
 HERE = Path(__file__).resolve().parent
@@ -304,7 +305,7 @@ def test_recovery_on_a_full_disk_leaves_no_file(tmp_path, monkeypatch, capsys):
     from marine_gnc.nodes import bag_recover
     killed, _ = _killed_bag(tmp_path, chunks=20)
     before = _tree_bytes(killed)
-    monkeypatch.setattr(bags, '_create', lambda p: _FullDisk(p, 100_000))
+    monkeypatch.setattr(bag_recovery, '_create', lambda p: _FullDisk(p, 100_000))
     with pytest.raises(BagError, match='No space left on device.*removed it'):
         recover_bag(killed)
     assert not bags.recovered_path(killed).exists() and _tree_bytes(killed) == before
@@ -370,7 +371,7 @@ def test_writer_on_a_full_disk_closes_the_bag_with_what_is_on_disk(
     import errno
     from marine_gnc.bags import BagWriteError
     disk = _Disk()
-    monkeypatch.setattr(bags, '_os_write', disk)
+    monkeypatch.setattr(bag_writer, '_os_write', disk)
     w = _two_topic_writer(tmp_path / 'b', flush_interval=3600.0, reserve=2**20)
     assert (tmp_path / 'b' / bags.RESERVE).stat().st_size == 2**20
     _write(w, range(0, 40))
@@ -396,7 +397,7 @@ def test_writer_on_a_full_disk_closes_the_bag_with_what_is_on_disk(
         assert _mcap_stamps(tmp_path / 'b') == {'/state/odom': want, '/imu/data': want}
     else:
         assert 'b_0.mcap left unfinished' in w.close_error and 'bag_recover' in w.close_error
-        monkeypatch.setattr(bags, '_os_write', os.write)
+        monkeypatch.setattr(bag_writer, '_os_write', os.write)
         rec = recover_bag(tmp_path / 'b')
         assert not rec.lost and rec.counts == {'/state/odom': 40, '/imu/data': 40}
         assert _rosbags_stamps(rec.path) == {'/state/odom': want, '/imu/data': want}
@@ -405,7 +406,7 @@ def test_writer_on_a_full_disk_closes_the_bag_with_what_is_on_disk(
 # ------------------------------------------------------------------ 3. time bound
 def test_chunk_is_flushed_when_its_oldest_message_is_flush_interval_old(tmp_path, monkeypatch):
     now = [0.0]
-    monkeypatch.setattr(bags, '_now', lambda: now[0])
+    monkeypatch.setattr(bag_writer, '_now', lambda: now[0])
     w = _two_topic_writer(tmp_path / 'b', flush_interval=0.5)
 
     def on_disk() -> int:
