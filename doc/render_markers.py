@@ -7,7 +7,7 @@ Two views, each from the node running as its own process and subscribed to here
   by ``bag_player``: estimated and true hull, setpoint, thrust per actuator.
 - Route: the CyberShip II S-path of Section 13.3.12 closed across processes in lockstep
   (``simulator``, ``autopilot`` with ``los_backstepping``, ``los_guidance`` with the
-  enclosure law, the settings of ``test/golden.py``): route, active leg, LOS point and the
+  enclosure law, the settings of ``test/support/golden.py``): route, active leg, LOS point and the
   hull; the grey trail is the true hull centre of the marker arrays received.
 
 Every shape drawn is a marker of the last array received (the trail excepted). Run from the
@@ -90,7 +90,7 @@ def dp_view(domain: int, tmp: Path):
     (``thrust_arrow_length`` 1 L at the largest max thrust, 655 kN)."""
     from visualization_msgs.msg import MarkerArray
     from marine_gnc.nodes import common as c
-    from rosutil import Probe, start_node, stop
+    from support.rosutil import Probe, start_node, stop
     tmp.mkdir(parents=True, exist_ok=True)
     probe = Probe(domain, 'render_dp')
     probe.listen(MarkerArray, viz.MARKERS_ENU, c.RELIABLE_QOS)
@@ -125,9 +125,9 @@ def route_view(domain: int, tmp: Path, t_end: float = 110.0):
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     from visualization_msgs.msg import MarkerArray
-    import golden
+    from support import golden
     from marine_gnc.nodes import common as c
-    from rosutil import Probe, start_node, stop
+    from support.rosutil import Probe, start_node, stop
     tmp.mkdir(parents=True, exist_ok=True)
     loop = golden.LOOPS['cs2_spath']
     params = {n: dict(p) for n, p in loop['nodes'].items()}

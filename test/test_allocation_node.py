@@ -17,7 +17,7 @@ from std_msgs.msg import Float64
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.allocation import AllocationNode, actuator_name
-from rosutil import NodeHarness
+from support.rosutil import NodeHarness
 
 TIMEOUT = 0.4       # tau_timeout used here (s)
 LAYOUT = load_vessel('supply_vessel').layout

@@ -148,7 +148,7 @@ def _odom_bag(path: Path) -> Path:
 
 
 def test_bag_player_exits_after_playback_unless_loop(tmp_path):
-    from rosutil import start_node, stop
+    from support.rosutil import start_node, stop
     bag = _odom_bag(tmp_path / 'p')
     once = start_node('bag_player', {'bag': str(bag)}, tmp_path)
     assert once.wait(timeout=60) == 0, once.log_path.read_text()
@@ -166,7 +166,7 @@ def test_bag_player_exits_after_playback_unless_loop(tmp_path):
 
 
 def test_bag_player_without_bag_exits_2_with_one_line(tmp_path):
-    from rosutil import start_node
+    from support.rosutil import start_node
     proc = start_node('bag_player', {}, tmp_path)
     assert proc.wait(timeout=60) == 2
     lines = [ln for ln in proc.log_path.read_text().splitlines() if ln.strip()]
@@ -285,7 +285,7 @@ def _damaged_odom_bag(path: Path) -> Path:
 
 
 def test_bag_player_exits_1_when_it_stops_on_a_damaged_bag(tmp_path):
-    from rosutil import start_node
+    from support.rosutil import start_node
     bag = _damaged_odom_bag(tmp_path / 'd')
     proc = start_node('bag_player', {'bag': str(bag), 'rate': 10.0,
                                      'wait_for_subscribers': 0.0}, tmp_path)
@@ -307,7 +307,7 @@ def test_bag_player_started_after_a_subscriber_delivers_every_message(tmp_path, 
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from nav_msgs.msg import Odometry
-    from rosutil import start_node
+    from support.rosutil import start_node
     w = BagWriter(tmp_path / 'b').open()
     w.add_topic('/state/odom', 'nav_msgs/msg/Odometry')
     from rclpy.serialization import serialize_message

@@ -24,7 +24,7 @@ import yaml
 
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.autopilot import Autopilot
-from rosutil import REPO, NodeHarness, Probe, start_node, stop
+from support.rosutil import REPO, NodeHarness, Probe, start_node, stop
 
 TIMEOUT = 1.0     # state_timeout used in-process (s)
 D = math.radians

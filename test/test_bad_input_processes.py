@@ -16,7 +16,7 @@ import pytest
 from sensor_msgs.msg import NavSatFix
 
 from marine_gnc.nodes import common as c
-from rosutil import Probe, start_node, stop
+from support.rosutil import Probe, start_node, stop
 
 NODES = ('kalman_observer', 'dp_controller', 'allocation', 'simulator')
 

@@ -499,7 +499,8 @@ def _rate_publisher(tmp_path: Path, log: Path, rate: int, duration: int):
     env = dict(os.environ)
     env['PYTHONPATH'] = str(HERE.parent) + os.pathsep + env.get('PYTHONPATH', '')
     with open(tmp_path / 'publisher.log', 'w') as plog:
-        return subprocess.Popen([sys.executable, str(HERE / 'rate_publisher.py'), str(log),
+        return subprocess.Popen([sys.executable, str(HERE / 'support' / 'rate_publisher.py'),
+                                 str(log),
                                  '--rate', str(rate), '--gnss-rate', '5',
                                  '--duration', str(duration)],
                                 env=env, stdout=plog, stderr=subprocess.STDOUT,
@@ -509,7 +510,7 @@ def _rate_publisher(tmp_path: Path, log: Path, rate: int, duration: int):
 def test_recorder_sigkilled_mid_run_loses_at_most_one_second(tmp_path, domain_id, capsys):
     """bag_recorder (defaults: MCAP, flush_interval 0.5 s) and a publisher process; the
     recorder is SIGKILLed 10 s into the publisher's 30 s run."""
-    from rosutil import start_node
+    from support.rosutil import start_node
     from marine_gnc.nodes import analyze, bag_recover
     bag = tmp_path / 'crash'
     rec = start_node('bag_recorder', {'output': str(bag), 'discovery_period': 0.2}, tmp_path)
@@ -582,7 +583,7 @@ def test_recorder_on_a_full_disk_warns_closes_the_bag_and_exits_1(tmp_path, doma
     bag has its metadata.yaml and summary and reads back with rosbags (every message in it
     was published, counts equal to the metadata's), no reserve file left; bag_recover on
     the full disk then fails with exit 2 and leaves no file."""
-    from rosutil import start_node
+    from support.rosutil import start_node
     from marine_gnc.nodes import bag_recover
     mnt = tmp_path / 'small'
     mnt.mkdir()

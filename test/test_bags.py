@@ -87,7 +87,7 @@ def test_replayed_sensors_and_tau_reproduce_the_observer_estimates(recorded, tmp
     from rclpy.parameter import Parameter
     from rclpy.serialization import deserialize_message
     from nav_msgs.msg import Odometry
-    from rosutil import Probe, start_node, stop
+    from support.rosutil import Probe, start_node, stop
     from marine_gnc.nodes.bag_player import BagPlayer
 
     out, _ = recorded
@@ -228,7 +228,7 @@ def test_analyze_reproduces_the_scenario_summary_exactly(recorded, tmp_path):
 def _publish_burst(domain_id):
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Imu
-    from rosutil import Probe
+    from support.rosutil import Probe
     from marine_gnc.nodes import common as c
     probe = Probe(domain_id, 'burst')
     po = probe.node.create_publisher(Odometry, 'state/odom', c.RELIABLE_QOS)
@@ -241,7 +241,7 @@ def test_recorder_stopped_mid_run_leaves_a_readable_bag(sig, storage, tmp_path, 
     """SIGINT (MCAP, split every 0.2 s, receive time) and SIGTERM (sqlite3, header stamps as
     bag time) while messages flow: the bag is complete, QoS matched per topic (sensor best
     effort, odometry reliable)."""
-    from rosutil import start_node
+    from support.rosutil import start_node
     bag = tmp_path / 'rec'
     rec = start_node('bag_recorder', {'output': str(bag), 'discovery_period': 0.1,
                                       'storage': storage,
@@ -405,7 +405,7 @@ def test_player_plays_the_rest_when_a_type_is_not_installed(tmp_path, domain_id)
     """A topic of an uninstalled type gets an error; the others play, remapped."""
     from nav_msgs.msg import Odometry
     from rclpy.parameter import Parameter
-    from rosutil import Probe
+    from support.rosutil import Probe
     from marine_gnc.nodes.bag_player import BagPlayer, parse_remaps
     w = BagWriter(tmp_path / 'p').open()
     w.add_topic('state/odom', 'nav_msgs/msg/Odometry')
@@ -439,7 +439,7 @@ def test_player_start_offset_loop_and_clock(tmp_path, domain_id):
     from nav_msgs.msg import Odometry
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
-    from rosutil import Probe
+    from support.rosutil import Probe
     from marine_gnc.nodes.bag_player import BagPlayer
     w = BagWriter(tmp_path / 'p').open()
     w.add_topic('state/odom', 'nav_msgs/msg/Odometry')
@@ -516,7 +516,7 @@ def test_analysis_of_a_recorder_bag_gives_cross_track_error_per_leg(tmp_path):
 def test_analyze_and_recorder_refuse_bad_paths_naming_them(tmp_path, capsys):
     """analyze exits 2 on a directory without metadata; bag_recorder exits 2 when its
     output exists; both name the path."""
-    from rosutil import start_node
+    from support.rosutil import start_node
     from marine_gnc.nodes import analyze
     (tmp_path / 'notabag').mkdir()
     assert analyze.main([str(tmp_path / 'notabag'), '-o', str(tmp_path / 'o')]) == 2

@@ -18,7 +18,7 @@ import sys
 
 import pytest
 
-import golden
+from support import golden
 from marine_gnc.runs import analysis, batch
 from marine_gnc.runs.scenario import load_scenario
 

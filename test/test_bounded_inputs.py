@@ -37,7 +37,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu, JointState
 
 from marine_gnc.nodes import common as c
-from rosutil import Probe, REPO, start_node, stop
+from support.rosutil import Probe, REPO, start_node, stop
 
 PERIOD = 0.1
 

@@ -25,8 +25,8 @@ import sys
 
 import pytest
 
-from rosutil import REPO
-from test_package import CLI_TOOLS, EXECUTABLES
+from support.rosutil import REPO
+from support.executables import CLI_TOOLS, EXECUTABLES
 
 NODE_EXES = [e for e in EXECUTABLES if e not in CLI_TOOLS]
 #: nodes that need a parameter to start (test_package.NODE_ARGS)

@@ -15,7 +15,7 @@ from marine_gnc.models.craft import load_craft
 from marine_gnc.models.linearize import trim
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.simulator import is_craft_vessel, Simulator
-from rosutil import Probe, start_node, stop
+from support.rosutil import Probe, start_node, stop
 
 DELTA = math.radians(10.0)
 T_END = 60.0

@@ -28,8 +28,8 @@ from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.loops.dp import law_spec, parameter_specs
 from marine_gnc.models.vessel import load_vessel
-from test_loop_dp import settled_pid
-from test_passive_dp import CAP, DT, Loop, calm
+from support.dp_loop import settled_pid
+from support.ideal_plant import CAP, DT, Loop, calm
 
 V = load_vessel()
 NO_CURRENT = np.zeros(2)

@@ -17,7 +17,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.dp_controller import DPController, bias_from_wrench
-from rosutil import NodeHarness
+from support.rosutil import NodeHarness
 
 TIMEOUT = 0.3     # state_timeout used here (s)
 

@@ -32,7 +32,7 @@ from marine_gnc.loops.base import OK, WARN, Refused
 from marine_gnc.loops.dp import (STOP_TOLERANCE, VELOCITY_SETPOINT, DPControlLoop, law_spec,
                                  parameter_specs)
 from marine_gnc.models.vessel import load_vessel
-from test_loop_dp import values
+from support.dp_loop import values
 
 V = load_vessel()
 NO_CURRENT = np.zeros(2)

@@ -21,7 +21,7 @@ from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.loops.dp import law_spec, parameter_specs
 from marine_gnc.models.vessel import load_vessel
-from test_loop_dp import settled_pid
+from support.dp_loop import settled_pid
 
 V = load_vessel()
 TARGET = np.array([10.0, -6.0, math.radians(30.0)])

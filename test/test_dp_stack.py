@@ -2,7 +2,7 @@
 
 Regression (issue 23): ``marine_gnc.runs.dp_stack.DPStack`` (simulator, observer,
 dp_controller and allocation loops in one process) against the golden runs of
-``test/golden.py`` (four node processes in lockstep, recorded on one machine), within the
+``test/support/golden.py`` (four node processes in lockstep, recorded on one machine), within the
 stated tolerance of :func:`golden.tolerance`. That the one-process run equals the
 four-process run *to the last bit* is a determinism check of two runs made here:
 ``test_golden.py::test_golden_run_matches_the_recording`` runs both.
@@ -16,7 +16,7 @@ import time
 import numpy as np
 import pytest
 
-import golden
+from support import golden
 from marine_gnc.core.config import ConfigError
 from marine_gnc.runs.dp_stack import DPStack, scenario_stack
 from marine_gnc.runs.scenario import load_scenario

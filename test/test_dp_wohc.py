@@ -32,7 +32,7 @@ from marine_gnc.models.vessel import load_vessel
 from marine_gnc.runs.dp_stack import scenario_stack
 from marine_gnc.runs.scenario import load_scenario
 from marine_gnc.sim.vessel import EnvironmentSettings, Plant
-from test_loop_dp import settled_pid, values
+from support.dp_loop import settled_pid, values
 
 V = load_vessel('supply_vessel')
 CAP = dof_capability(V.layout)

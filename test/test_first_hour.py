@@ -34,7 +34,7 @@ from marine_gnc.guidance.los import track_errors
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.los_guidance import ACTIVE_LEG
 from marine_gnc.runs.scenario import reached_in_order
-from rosutil import Probe, route_msg, start_node, stop
+from support.rosutil import Probe, route_msg, start_node, stop
 
 GT = {'state/odom': 'ground_truth/odom'}
 #: how simulated time runs (not the craft): lockstep, started paused. los_guidance is not

@@ -1,4 +1,5 @@
-"""The golden runs of ``test/golden.py``: regression against the recording, determinism here.
+"""The golden runs of ``test/support/golden.py``: regression against the recording,
+determinism here.
 
 1. Regression: the seeded lockstep loops of ``golden.LOOPS`` and ``golden.SCENARIOS`` (DP
    with every observer and the pid, lqr, backstepping, pd_bias and wopc laws; the
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import pytest
 
-import golden
+from support import golden
 from marine_gnc import bags
 from marine_gnc.bags import BagReader
 
@@ -66,7 +67,7 @@ def _replay(domain_id, tmp_path, bag, node, params, topics, pace, echo, echo_typ
     (each message waits for ``echo``); {stamp ns: message} of what the node published."""
     from rclpy.parameter import Parameter
     from rclpy.serialization import deserialize_message
-    from rosutil import Probe, start_node, stop
+    from support.rosutil import Probe, start_node, stop
     from marine_gnc.nodes.bag_player import BagPlayer
 
     proc = start_node(node, params, tmp_path)
@@ -133,7 +134,7 @@ def test_recorded_estimates_replayed_into_the_controller_give_the_recorded_tau(
     from geometry_msgs.msg import PoseStamped, WrenchStamped
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
-    from rosutil import Probe, start_node, stop
+    from support.rosutil import Probe, start_node, stop
     from marine_gnc.nodes import common as c
 
     bag = live_dp_demo[1]

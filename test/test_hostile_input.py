@@ -57,7 +57,7 @@ def test_clock_mismatch_both_ways():
 def test_unknown_world_frames_are_refused_with_the_frame_named(frame):
     from marine_gnc.nodes import common as c
     from marine_gnc.nodes.los_guidance import path_to_waypoints
-    from rosutil import route_msg
+    from support.rosutil import route_msg
     sp = c.make_pose([5.0, 0.0, 0.0], c.sec_to_stamp(1.0), frame_id=frame)
     with pytest.raises(ValueError, match=f'"{frame}"'):
         c.pose_to_eta(sp)

@@ -30,7 +30,7 @@ import pytest
 from sensor_msgs.msg import Imu, NavSatFix
 
 from marine_gnc.nodes import common as c
-from rosutil import Probe, start_node, stop
+from support.rosutil import Probe, start_node, stop
 
 NODES = ('kalman_observer', 'dp_controller', 'allocation', 'simulator')
 RTF = 2.0
@@ -209,7 +209,7 @@ def test_an_unknown_override_is_refused_at_start(args, name, near):
     import os
     import subprocess
     import sys
-    from rosutil import REPO
+    from support.rosutil import REPO
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', ''))
     proc = subprocess.run([sys.executable, '-m', 'marine_gnc.nodes.dp_controller', '--ros-args',
                            *args], capture_output=True, text=True, timeout=60, env=env,
@@ -364,7 +364,7 @@ def test_a_10_khz_flood_for_20_s_keeps_the_commands(stack, kind, node):
     import subprocess
     import sys
     from sensor_msgs.msg import JointState
-    from rosutil import REPO
+    from support.rosutil import REPO
     probe, procs, _ = stack
     if c.ACTUATOR_COMMAND not in probe.msgs:
         probe.listen(JointState, c.ACTUATOR_COMMAND, c.RELIABLE_QOS)

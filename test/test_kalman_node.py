@@ -23,7 +23,7 @@ from marine_gnc.core.kinematics import Rz, ned_to_llh
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.kalman_observer import KalmanObserver
-from rosutil import NodeHarness
+from support.rosutil import NodeHarness
 
 ETA = np.array([20.0, -8.0, math.radians(30.0)])
 ANT = load_vessel().gnss_antenna

@@ -33,7 +33,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from marine_gnc.nodes import common as c
-from rosutil import Probe, REPO, start_node, stop
+from support.rosutil import Probe, REPO, start_node, stop
 
 #: simulated seconds of each dp_demo run (two runs, one under load): 120 s in CI, about 30 s
 #: of wall; LOCKSTEP_LOAD_DURATION=600 for the full pair of issue 14 (about 70 s)
@@ -58,7 +58,7 @@ def run_dp_demo(out) -> tuple[np.ndarray, dict]:
     """dp_demo through the runner, four node processes, default lockstep; (ground truth
     rows, summary)."""
     from marine_gnc.bags import BagReader
-    import golden
+    from support import golden
     args = [sys.executable, '-m', 'marine_gnc.nodes.scenario', 'dp_demo', '--output',
             str(out), '--duration', str(DURATION), '--quiet', '--no-plot']
     proc = subprocess.run(args, capture_output=True, text=True, timeout=600, cwd=REPO)
@@ -98,11 +98,11 @@ def test_seeded_lockstep_runs_are_bitwise_equal_under_a_cpu_hog(tmp_path):
 def test_other_loops_are_bitwise_equal_under_a_cpu_hog(name, domain_id, tmp_path):
     """Acceptance 1 for the container-ship autopilot and the passive observer + pd_bias
     (test_lockstep_repeatable's loops, 40 s, default lockstep): quiet run, then the hog."""
-    from test_lockstep_repeatable import LOOPS, _run
-    quiet = _run(LOOPS[name], domain_id, tmp_path / 'quiet')
+    from support.lockstep_runs import LOOPS, ground_truth_run
+    quiet = ground_truth_run(LOOPS[name], domain_id, tmp_path / 'quiet')
     hogs = hog(2)
     try:
-        loaded = _run(LOOPS[name], domain_id, tmp_path / 'loaded')
+        loaded = ground_truth_run(LOOPS[name], domain_id, tmp_path / 'loaded')
     finally:
         kill_all(hogs)
     print(f'\n{name}: {len(quiet)} / {len(loaded)} samples, largest difference '

@@ -270,7 +270,7 @@ def test_the_simulator_sends_the_newest_best_effort_message_again(domain_id):
     from marine_gnc.loops.lockstep import Verdict
     from marine_gnc.nodes import common as c
     from marine_gnc.nodes.simulator import Simulator
-    from rosutil import Probe
+    from support.rosutil import Probe
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     sim = Simulator(context=ctx)

@@ -24,7 +24,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from marine_gnc.nodes import common as c
-from rosutil import Probe, start_node, stop
+from support.rosutil import Probe, start_node, stop
 
 #: simulated seconds compared (150 control periods)
 T_END = 15.0

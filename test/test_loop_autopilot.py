@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import golden
+from support import golden
 from marine_gnc.core.config import ConfigError
 from marine_gnc.control import heading as ap
 from marine_gnc.control.depth import DEPTH_LAW, DEPTH_LAWS, DepthSlidingMode

@@ -14,41 +14,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import golden
+from support import golden
 from marine_gnc.core import frames
 from marine_gnc.control.dp.registry import REGISTRY, make_law
 from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.core.kinematics import Rz
 from marine_gnc.loops.base import ERROR, OK, WARN, Refused
-from marine_gnc.loops.dp import (
-    FIRST_DT, VESSEL, DPControlLoop, law_keys, parameter_specs)
-from marine_gnc.models.vessel import load_vessel
-from marine_gnc.core.params import defaults
+from marine_gnc.loops.dp import FIRST_DT, DPControlLoop, law_keys
+from support.dp_loop import SPECS, V, loop, values
 
-V = load_vessel('supply_vessel')
 BAG = Path(__file__).resolve().parent / 'data' / 'golden' / 'dp_demo_pid_bag'
-SPECS = [VESSEL] + parameter_specs(V)
-
-
-def values(**kw) -> dict:
-    """Every dp_controller parameter at its default (dotted names as keyword 'pid__wn')."""
-    v = defaults(SPECS)
-    v.update({k.replace('__', '.'): x for k, x in kw.items()})
-    return v
-
-
-def loop(**kw) -> DPControlLoop:
-    return DPControlLoop(V, values(**kw))
-
-
-def settled_pid() -> DPControlLoop:
-    """A pid loop held at the origin for 100 s with the vessel at [1, -2, 0.3] (an integral
-    force built up): the start of the bumpless-switch tests of the other laws."""
-    lp = loop(law='pid')
-    lp.on_setpoint(np.zeros(3), 0.5)
-    for k in range(200):
-        lp.on_state(np.array([1.0, -2.0, 0.3]), np.zeros(3), 1.0 + 0.5 * k, 1.0 + 0.5 * k)
-    return lp
 
 
 def info(lp: DPControlLoop) -> list[str]:

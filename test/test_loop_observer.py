@@ -21,7 +21,7 @@ import sys
 import numpy as np
 import pytest
 
-import golden
+from support import golden
 from marine_gnc.estimation.kalman import DPKalmanFilter, KalmanParams
 from marine_gnc.estimation.passive import PassiveObserver, PassiveParams
 from marine_gnc.core.kinematics import euler_to_quat, llh_to_ned, quat_to_rotation, Rz

@@ -25,7 +25,7 @@ from std_msgs.msg import Float64, Int32
 
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.los_guidance import ACTIVE_LEG, LosGuidanceNode, path_to_waypoints
-from rosutil import REPO, NodeHarness, Probe, route_msg, start_node, stop
+from support.rosutil import REPO, NodeHarness, Probe, route_msg, start_node, stop
 
 #: publish one nav_msgs/Path (reliable, transient local) like ``ros2 topic pub --once``
 ROUTE_PUB = r'''

@@ -6,7 +6,6 @@ process, must appear on the ROS graph of this test process's private domain and 
 code 0 on SIGINT; the command-line tools must answer ``--help``.
 """
 
-import ast
 import os
 import signal
 import subprocess
@@ -19,15 +18,12 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
+from support.executables import CLI_TOOLS, EXECUTABLES
+
 REPO = Path(__file__).resolve().parent.parent
 PKG = 'marine_gnc'
 PYVER = f'python{sys.version_info.major}.{sys.version_info.minor}'
 
-# Command-line tools (not nodes) and the arguments they are run with; every other executable
-# is a node that must start with no arguments. A node needing arguments goes into NODE_ARGS.
-CLI_TOOLS = {'scenario': ['--help'], 'setpoint': ['--help'], 'analyze': ['--help'],
-             'campaign': ['--help'], 'capability': ['--help'],
-             'capability_l3': ['--help'], 'bag_recover': ['--help'], 'stack': ['--help']}
 # without an output the recorder would write bag_<time> into the working directory
 NODE_ARGS: dict = {'bag_recorder': ['--ros-args', '-p', 'output:=' + os.path.join(
     tempfile.gettempdir(), f'marine_gnc_pkg_bag_{os.getpid()}')],
@@ -41,17 +37,6 @@ GRAPH_TIMEOUT = 30.0    # s, all nodes started at once must be on the graph with
 EXIT_TIMEOUT = 10.0     # s, from SIGINT to exit
 
 
-def _executables() -> list:
-    """EXECUTABLES from setup.py, read without running setup()."""
-    tree = ast.parse((REPO / 'setup.py').read_text(encoding='utf-8'))
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Assign) and any(
-                isinstance(t, ast.Name) and t.id == 'EXECUTABLES' for t in node.targets):
-            return list(ast.literal_eval(node.value))
-    raise AssertionError('setup.py has no EXECUTABLES list')
-
-
-EXECUTABLES = _executables()
 NODES = [e for e in EXECUTABLES if e not in CLI_TOOLS]
 
 

@@ -14,7 +14,6 @@ import pytest
 
 from marine_gnc.metrics import dp as metrics
 from marine_gnc.allocation.thrust_allocation import ThrustAllocator
-from marine_gnc.allocation.thrust_allocation import dof_capability
 from marine_gnc.control.dp.nonlinear import (BacksteppingAccelLaw, BacksteppingLaw,
                                              PDBiasLaw, WOPCLaw, backstepping_gains)
 from marine_gnc.control.dp.pid import PIDLaw
@@ -23,37 +22,10 @@ from marine_gnc.control.reference import ReferenceModel3
 from marine_gnc.estimation.kalman import DPKalmanFilter
 from marine_gnc.estimation.passive import PassiveObserver, PassiveParams, passive_gains
 from marine_gnc.core.kinematics import Rz, ssa
-from marine_gnc.models.vessel import load_vessel
-from marine_gnc.sim.vessel import EnvironmentSettings, Plant
+from marine_gnc.sim.vessel import EnvironmentSettings
+from support.ideal_plant import CAP, DT, Loop, V, calm
 
-DT = 0.2
-V = load_vessel('supply_vessel')
-CAP = dof_capability(V.layout)
 W0 = 2.0 * math.pi / 9.0
-
-
-def calm(**kw) -> EnvironmentSettings:
-    """No current, wind or waves unless given; no random variation."""
-    d = dict(current_speed=0.0, current_speed_std=0.0, current_direction_std=0.0,
-             wind_speed=0.0, wind_mean_std=0.0, wind_direction_std=0.0, wind_gust_std=0.0,
-             wave_hs=0.0)
-    d.update(kw)
-    return EnvironmentSettings(**d)
-
-
-class Loop:
-    """Plant + ideal allocation with a first-order thrust lag and the capability limit."""
-
-    def __init__(self, env, x0, seed=1, lag=2.0):
-        self.p = Plant(V, env, dt=DT, seed=seed, x0=x0)
-        self.p.tau_ideal = np.zeros(3)
-        self.tau_act = np.zeros(3)
-        self.a = 1.0 - math.exp(-DT / lag)
-
-    def step(self, tau_cmd, extra=None):
-        self.tau_act = self.tau_act + (np.clip(tau_cmd, -CAP, CAP) - self.tau_act) * self.a
-        self.p.tau_ideal = self.tau_act if extra is None else self.tau_act + extra
-        self.p.step()
 
 
 # ------------------------------------------------------------------ §13.3.9 experiment

@@ -18,7 +18,7 @@ from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 from marine_gnc.core.kinematics import Rz, ned_to_llh
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
-from rosutil import Probe, start_node, stop
+from support.rosutil import Probe, start_node, stop
 
 ETA = np.array([20.0, -8.0, math.radians(30.0)])
 ANT = load_vessel().gnss_antenna

@@ -25,7 +25,7 @@ from std_srvs.srv import SetBool
 
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.rrd_controller import RRDControllerNode
-from rosutil import REPO, NodeHarness, Probe, start_node, stop
+from support.rosutil import REPO, NodeHarness, Probe, start_node, stop
 
 T_PHASE = 600.0     # simulated seconds per phase (off, on, off)
 T_SETTLE = 60.0     # skipped after each switch

@@ -10,7 +10,7 @@ import pytest
 from std_msgs.msg import Float64
 
 from marine_gnc.nodes import common as c
-from rosutil import REPO, Probe
+from support.rosutil import REPO, Probe
 
 
 def _run(args, timeout=30):
@@ -84,7 +84,7 @@ def test_setpoint_sent_during_a_recorded_sim_time_run_gives_the_scenario_p95(
     import signal
     import yaml
     from rosgraph_msgs.msg import Clock
-    from rosutil import start_node
+    from support.rosutil import start_node
     from marine_gnc.nodes import analyze
     sc = yaml.safe_load((REPO / 'config' / 'scenarios' / 'dp_demo.yaml').read_text())
     sc.update({'name': 'dp_cli', 'duration': 45.0, 'real_time_factor': 3.0})

@@ -21,7 +21,7 @@ import time
 
 import pytest
 
-from rosutil import REPO
+from support.rosutil import REPO
 
 GROUP = ('simulator', 'kalman_observer', 'dp_controller', 'allocation')
 #: s from the signal to the process's exit
@@ -105,7 +105,7 @@ def test_entry_lists_every_executable_of_setup_py():
     start as nodes (and ``stack``). In a process of its own: importing the entry module
     installs its handlers."""
     from marine_gnc.nodes import NODE_EXECUTABLES
-    from test_package import CLI_TOOLS, EXECUTABLES
+    from support.executables import CLI_TOOLS, EXECUTABLES
     code = ('import marine_gnc.nodes.entry as e; '
             'print(" ".join(sorted(n for n in e.EXECUTABLES if callable(getattr(e, n)))))')
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get('PYTHONPATH', ''))

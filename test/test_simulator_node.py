@@ -12,7 +12,7 @@ from sensor_msgs.msg import Imu, JointState, NavSatFix
 
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
-from rosutil import Probe, start_node, stop
+from support.rosutil import Probe, start_node, stop
 
 
 def _refused(probe, topic):

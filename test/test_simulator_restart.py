@@ -28,8 +28,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from marine_gnc.nodes import common as c
-from rosutil import Probe, start_node, stop
-from test_time_jump import _restart_simulator
+from support.rosutil import Probe, start_node, stop
+from support.restart import restart_simulator
 
 pytestmark = pytest.mark.slow
 
@@ -96,7 +96,7 @@ def test_a_restarted_simulator_process_is_followed_within_2_s(domain_id, tmp_pat
     gt = np.array([g for g in got['gt'] if g[0] <= T_AFTER])
     dist = np.hypot(gt[:, 1] - SETPOINT[0], gt[:, 2] - SETPOINT[1])
     excursion = dist.max() - dist[0]
-    two = _restart_simulator(jump=True, outage=2.0, t_restart=T_RESTART, t_after=T_AFTER)
+    two = restart_simulator(jump=True, outage=2.0, t_restart=T_RESTART, t_after=T_AFTER)
     bound = two['dist'].max() - two['dist'][0]
     logs = {k: p.log_path.read_text() for k, p in procs.items() if k != 'simulator'}
     refusals = {k: t.count('out-of-order') for k, t in logs.items()}

@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 import yaml
 
-import golden
+from support import golden
 from marine_gnc.nodes.stack import NODES
-from rosutil import REPO, stop
+from support.rosutil import REPO, stop
 
 
 def start_stack(names, params: dict, tmp, remap: dict | None = None):

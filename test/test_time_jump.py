@@ -33,8 +33,7 @@ from marine_gnc.loops.rrd import PARAMS as RRD_PARAMS, RRDLoop
 from marine_gnc.models.craft import load_craft
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.core.params import defaults
-from marine_gnc.runs.dp_stack import scenario_stack
-from marine_gnc.runs.scenario import load_scenario
+from support.restart import restart_simulator
 
 T_OLD = 1700.5        # the last stamp before the jump (s)
 T_NEW = 35.6          # the clock after the jump (s)
@@ -386,46 +385,6 @@ def test_defaults_are_recorded_per_instance():
 
 
 # ----------------------------------------------------------------------------- in the loop
-class _NoObserver:
-    def on_fix(self, *args):
-        return []
-
-    on_imu = on_tau = on_fix
-
-
-def _restart_simulator(jump: bool, outage: float = 0.0, t_restart: float = 300.0,
-                       t_after: float = 200.0) -> dict:
-    """dp_demo in one process; at ``t_restart`` the simulator restarts (a new plant at its
-    initial state, clock at 0) and, with ``jump``, every other loop gets ``time_jump(0)``
-    as the nodes' ROS time-jump callbacks give it; with ``outage`` the observer gives no
-    state for that long after the restart. Returns the figures after the restart."""
-    stack = scenario_stack(load_scenario('dp_demo'))
-    stack.record = False
-    stack.run(t_restart)
-    stack.plant = make_plant_loop(stack.plant.vessel_name, dict(stack.plant.values),
-                                  stack.vessel)
-    if jump:
-        for lp in (stack.observer, stack.dp, stack.alloc):
-            lp.time_jump(0.0)
-    sp = stack.dp.setpoint
-    t, dist, recovered = [], [], None
-    controls = stack.dp.events['reference_restarts']
-    observer = stack.observer
-    if outage > 0.0:
-        stack.observer = _NoObserver()
-    while stack.t < t_after - 1e-9:
-        if stack.t >= outage - 1e-9:
-            stack.observer = observer
-        out = stack.period()
-        t.append(out.t)
-        dist.append(math.hypot(out.eta[0] - sp[0], out.eta[1] - sp[1]))
-        if recovered is None and stack.dp.eta_d is not None and not stack.dp.stale \
-                and stack.dp.events['reference_restarts'] > controls:
-            recovered = out.t
-    return {'t': np.array(t), 'dist': np.array(dist), 'recovered': recovered,
-            'refused': len(stack.refused), 'stack': stack}
-
-
 def test_simulator_restart_mid_run_every_loop_recovers_within_2_s():
     """Acceptance 6 in one process: the simulator restarts 300 s into dp_demo (vessel back
     at its initial state, 14 m from the setpoint, clock at 0). With the time jump the
@@ -433,11 +392,11 @@ def test_simulator_restart_mid_run_every_loop_recovers_within_2_s():
     within 2 s and takes the vessel to the setpoint along the restarted reference (never
     farther from it than at the restart); without it every state is refused, the watchdog
     holds zero thrust and the vessel drifts off."""
-    r = _restart_simulator(jump=True)
+    r = restart_simulator(jump=True)
     d0 = r['dist'][0]
     back = r['t'][np.argmax(r['dist'] < 1.0)] if np.any(r['dist'] < 1.0) else math.inf
-    two = _restart_simulator(jump=True, outage=2.0)        # the bound: a 2 s outage more
-    old = _restart_simulator(jump=False, t_after=120.0)
+    two = restart_simulator(jump=True, outage=2.0)        # the bound: a 2 s outage more
+    old = restart_simulator(jump=False, t_after=120.0)
     print(f'\nsimulator restart: control resumed {r["recovered"]:.1f} s after it; distance '
           f'to the setpoint {d0:.2f} m at the restart, max {r["dist"].max():.3f} m (with a 2 s '
           f'state outage after the restart {two["dist"].max():.3f} m), within 1 m after '

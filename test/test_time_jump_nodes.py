@@ -25,7 +25,7 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from marine_gnc.nodes.common import sec_to_stamp
-from rosutil import NodeHarness
+from support.rosutil import NodeHarness
 
 #: node module -> (class, input topic, message type)
 NODES = {

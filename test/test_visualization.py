@@ -32,7 +32,7 @@ from marine_gnc.loops.base import Refused
 from marine_gnc.models.thrusters import ThrusterLayout
 from marine_gnc.nodes import common as c
 from marine_gnc.core.params import defaults
-from rosutil import REPO, Probe, route_msg, start_node, stop
+from support.rosutil import REPO, Probe, route_msg, start_node, stop
 
 SUPPLY_L, SUPPLY_B = 76.2, 18.0
 ROUTE = [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]]

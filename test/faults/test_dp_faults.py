@@ -3,7 +3,7 @@ behaviour and the bound it must meet.
 
 The loop is the dp_demo loop (supply vessel, current 0.5 m/s, gusty wind 10 m/s, Hs 2.5 m
 waves in the measurements) run in one process on the nodes' own loop objects
-(fault_harness.py: marine_gnc.runs.dp_stack.DPStack, bitwise the four-process loop); the
+(support/fault_harness.py: marine_gnc.runs.dp_stack.DPStack, bitwise the four-process loop); the
 set point 10 m N, 10 m E, 30 deg is commanded at 20 s and reached by about 150 s. Faults
 start at 250 s, in steady station keeping, unless stated otherwise.
 
@@ -18,7 +18,7 @@ import math
 import numpy as np
 import pytest
 
-from fault_harness import DPLoop, SETPOINT
+from support.fault_harness import DPLoop, SETPOINT
 from marine_gnc.core.kinematics import ssa
 
 FAULT_AT = 250.0

@@ -21,7 +21,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu
 
 from marine_gnc.nodes import common as c
-from rosutil import Probe, start_node, stop
+from support.rosutil import Probe, start_node, stop
 
 NODES = ('kalman_observer', 'dp_controller', 'allocation', 'simulator')
 SETPOINT = (10.0, 10.0, math.radians(30.0))

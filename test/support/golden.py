@@ -32,10 +32,10 @@ import time
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-DATA = HERE / 'data' / 'golden'
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
+TESTS = Path(__file__).resolve().parents[1]
+DATA = TESTS / 'data' / 'golden'
+if str(TESTS) not in sys.path:          # run as a script: support.rosutil from test/
+    sys.path.insert(0, str(TESTS))
 
 SIM = {'lockstep': True, 'paused': True, 'real_time_factor': 1000.0, 'seed': 7}
 GT = {'state/odom': 'ground_truth/odom'}
@@ -136,7 +136,7 @@ def _rows_wrench(msgs, t_end):
 
 def run_loop(name: str, domain_id: int, tmp: Path) -> dict[str, np.ndarray]:
     """Run one loop of LOOPS across processes; arrays of what it published."""
-    from rosutil import start_node, stop
+    from support.rosutil import start_node, stop
 
     loop = LOOPS[name]
     tmp.mkdir(parents=True, exist_ok=True)
@@ -163,7 +163,7 @@ def probe_loop(name: str, domain_id: int, procs: dict,
     from std_msgs.msg import Float64
 
     from marine_gnc.nodes import common as c
-    from rosutil import Probe
+    from support.rosutil import Probe
 
     loop = LOOPS[name]
     t_end = loop['t_end']
