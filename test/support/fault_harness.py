@@ -2,7 +2,7 @@
 
 The loop is :class:`marine_gnc.runs.dp_stack.DPStack`: the loop objects of the simulator,
 kalman_observer, dp_controller and allocation nodes, wired as the four-process lockstep run
-wires them (the same trajectory, bit for bit; ``test/test_dp_stack.py``). No loop is re-wired
+wires them (the same trajectory, bit for bit; ``test/loops/test_dp_stack.py``). No loop is re-wired
 here: this module only records a trace per control period and gives the fault cases handles
 on the loops (sensor fault windows of the plant, the observer's frozen-heading check and
 counters, a thruster trip reported to the allocation as ``actuators/health`` reports it).

@@ -136,7 +136,7 @@ def _runner_bag(tmp, composed: bool, duration: float = 20.0) -> dict:
     import sys
     from pathlib import Path
     from marine_gnc.bags import BagReader
-    repo = Path(__file__).resolve().parent.parent
+    repo = Path(__file__).resolve().parents[2]
     out = tmp / ('composed' if composed else 'separate')
     proc = subprocess.run([sys.executable, '-m', 'marine_gnc.nodes.scenario', 'dp_demo',
                            '--output', str(out), '--duration', str(duration), '--quiet',

@@ -28,7 +28,7 @@ from marine_gnc.bags import BagWriter
 from marine_gnc.nodes import analyze
 from marine_gnc.runs import analysis
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 T0, T1 = 1000, 1100
 

@@ -3,7 +3,7 @@ parameters, and the README stays a short map.
 
 Each node is constructed in-process and its parameters (default, range, description) are
 rendered as a Markdown table between ``<!-- params:<node> -->`` markers in doc/parameters.md.
-The test fails when the page is out of date; ``UPDATE_README=1 pytest test/test_readme.py``
+The test fails when the page is out of date; ``UPDATE_README=1 pytest test/system/test_readme.py``
 rewrites the tables.
 """
 
@@ -19,7 +19,7 @@ from rclpy.context import Context
 
 from marine_gnc.core.params import format_value
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 README = REPO / 'README.md'
 PARAMS_DOC = REPO / 'doc' / 'parameters.md'
 NODES = {
@@ -86,7 +86,7 @@ def test_readme_parameter_table_is_current(node_name, domain_id):
     if os.environ.get('UPDATE_README') == '1' and have != want:
         PARAMS_DOC.write_text(pattern.sub(lambda _: f'{begin}\n{want}\n{end}', text))
         return
-    hint = 'run UPDATE_README=1 pytest test/test_readme.py'
+    hint = 'run UPDATE_README=1 pytest test/system/test_readme.py'
     assert have == want, f'doc/parameters.md: parameters of {node_name} are stale: {hint}'
 
 
@@ -149,7 +149,7 @@ def test_law_tables_are_generated_from_the_registries(family):
         PARAMS_DOC.write_text(text)
         return
     assert m, f'doc/parameters.md has no {begin} ... {end} section'
-    hint = 'run UPDATE_README=1 pytest test/test_readme.py'
+    hint = 'run UPDATE_README=1 pytest test/system/test_readme.py'
     assert m.group(1).strip('\n') == want, f'doc/parameters.md: {family} laws are stale: {hint}'
 
 
@@ -176,4 +176,4 @@ def test_doc_spec_tables_are_the_param_specs(page, node_name):
         doc.write_text(pattern.sub(lambda _: f'{begin}\n{want}\n{end}', text))
         return
     assert have == want, f'doc/{page}: parameters of {node_name} are stale: run ' \
-        f'UPDATE_README=1 pytest test/test_readme.py'
+        f'UPDATE_README=1 pytest test/system/test_readme.py'

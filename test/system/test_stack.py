@@ -3,7 +3,7 @@
 1. A seeded lockstep DP loop (simulator, kalman_observer, dp_controller with pid,
    allocation) composed in one ``stack`` process gives the ground truth, the actuator
    commands and the control tau of the same loop run as four processes, bit for bit (both
-   run here; ``test/test_golden.py`` holds the four-process run to the recorded one). The
+   run here; ``test/system/test_golden.py`` holds the four-process run to the recorded one). The
    same for the ``scenario`` runner with ``--composed`` (the nodes on the runner's
    executor, its recorder fed without DDS) against the runner's four processes, read from
    their bags, estimates included.

@@ -27,7 +27,7 @@ from marine_gnc.core.config import ConfigError
 from marine_gnc.runs import campaign as cmp
 
 pytestmark = pytest.mark.slow
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _write(tmp: Path, data: dict, name: str = 'camp') -> Path:

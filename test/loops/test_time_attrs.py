@@ -25,7 +25,7 @@ import pytest
 
 from marine_gnc.loops.base import declared, Loop
 
-PKG = Path(__file__).resolve().parents[1] / 'marine_gnc'
+PKG = Path(__file__).resolve().parents[2] / 'marine_gnc'
 
 #: the naming rule of the loop core before issue 28
 CLOCK_SUFFIXES, CLOCK_NAMES = ('_received',), ('started',)

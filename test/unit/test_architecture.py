@@ -23,7 +23,7 @@ import sys
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 PKG = REPO / 'marine_gnc'
 SHELLS = ('simulator', 'kalman_observer', 'passive_observer', 'dp_controller', 'allocation',
           'autopilot', 'los_guidance', 'rrd_controller', 'visualization')

@@ -23,7 +23,7 @@ from marine_gnc.loops.base import ERROR, OK, WARN, Refused
 from marine_gnc.loops.dp import FIRST_DT, DPControlLoop, law_keys
 from support.dp_loop import SPECS, V, loop, values
 
-BAG = Path(__file__).resolve().parent / 'data' / 'golden' / 'dp_demo_pid_bag'
+BAG = Path(__file__).resolve().parents[1] / 'data' / 'golden' / 'dp_demo_pid_bag'
 
 
 def info(lp: DPControlLoop) -> list[str]:

@@ -25,7 +25,7 @@ import yaml
 from marine_gnc.runs import analysis
 from marine_gnc.runs.scenario import load_scenario
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def run(name, out, *extra, composed=True, timeout=300):

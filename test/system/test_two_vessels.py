@@ -33,7 +33,7 @@ import yaml
 from marine_gnc.nodes.common import stamp_to_sec
 from marine_gnc.runs import analysis
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 CLOCKS = ('/clock', '/vessel1/clock', '/vessel2/clock')
 
 

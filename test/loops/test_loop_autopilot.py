@@ -357,7 +357,7 @@ RECORDED = {
              74: (58640000000, -0.005333264281696327, -0.2931366182485497)},
         {'autopilot/heading': 1, 'autopilot/speed': 1, 'autopilot/depth': 1, 'imu/data': 1}),
 }
-COMMANDS = Path(__file__).resolve().parent / 'data' / 'loops' / 'autopilot_commands.npz'
+COMMANDS = Path(__file__).resolve().parents[1] / 'data' / 'loops' / 'autopilot_commands.npz'
 
 
 def _rows(out) -> np.ndarray:

@@ -20,7 +20,7 @@ from rclpy.context import Context
 
 from support.executables import CLI_TOOLS, EXECUTABLES
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 PKG = 'marine_gnc'
 PYVER = f'python{sys.version_info.major}.{sys.version_info.minor}'
 
@@ -29,7 +29,7 @@ NODE_ARGS: dict = {'bag_recorder': ['--ros-args', '-p', 'output:=' + os.path.joi
     tempfile.gettempdir(), f'marine_gnc_pkg_bag_{os.getpid()}')],
     # without a bag the player exits 2 (test_analyze_player.py); looping it stays up
     'bag_player': ['--ros-args', '-p', 'bag:=' + os.path.join(
-        os.path.dirname(os.path.abspath(__file__)), 'data', 'golden', 'dp_demo_pid_bag'),
+        str(REPO), 'test', 'data', 'golden', 'dp_demo_pid_bag'),
         '-p', 'loop:=true']}
 
 BUILD_TIMEOUT = 300.0   # s, colcon build (generous: a loaded 2-core machine)

@@ -28,7 +28,7 @@ from marine_gnc.runs import use_cases as uc_mod
 from marine_gnc.runs.scenario import load_scenario
 from marine_gnc.runs.use_cases import USE_CASES
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 LAUNCH = REPO / 'launch'
 
 

@@ -30,8 +30,8 @@ import yaml
 from marine_gnc import bags
 from marine_gnc.bags import BagError, BagReader, BagWriter
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 SENSOR_AND_TAU = ['gnss/fix', 'imu/data', 'control/tau', 'allocation/achieved_tau']
 

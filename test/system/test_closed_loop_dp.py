@@ -6,8 +6,8 @@ supply vessel of Example 13.4 steps from the origin to 10 m N, 10 m E, 30 deg in
 0.5 m/s from 45 deg, waves Hs 2.5 m / Tp 9 s, slowly varying wind, with a 30 s GNSS dropout.
 Each law is run once (600 s simulated): ``pid`` as four processes (about a minute of wall
 time), ``lqr`` and ``fl_ned`` with ``--composed`` (the same four nodes on the runner's
-executor, a quarter of the time; ``test/test_stack.py`` holds composed and four-process runs
-bitwise equal, and ``test/test_golden.py`` the four-process ``lqr`` loop to its recording).
+executor, a quarter of the time; ``test/system/test_stack.py`` holds composed and four-process runs
+bitwise equal, and ``test/system/test_golden.py`` the four-process ``lqr`` loop to its recording).
 """
 
 import json

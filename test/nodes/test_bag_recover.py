@@ -44,7 +44,7 @@ import yaml
 from marine_gnc import bags
 from marine_gnc.bags import BagError, BagReader, BagWriter, qos_profile_dict, recover_bag
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[1]          # test/
 sys.path.insert(0, str(HERE))
 
 

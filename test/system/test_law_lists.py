@@ -4,7 +4,7 @@ The registry of a law family (:data:`marine_gnc.control.dp.registry.REGISTRY` fo
 the one list of its laws; a copy elsewhere fails here when it drifts:
 
 - the README's list of DP laws is generated between ``<!-- law-list:dp -->`` markers
-  (``UPDATE_README=1 pytest test/test_law_lists.py`` rewrites it);
+  (``UPDATE_README=1 pytest test/system/test_law_lists.py`` rewrites it);
 - the ``dp_controller`` node's docstring (its ``--help``) names every registered law, in
   registry order, in its ``Laws`` paragraph, and its ``Parameters`` paragraph names only
   declared parameters, every law's parameter group, and the default law;
@@ -27,9 +27,9 @@ from marine_gnc.loops.dp import VESSEL, law_spec, parameter_specs
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.runs import use_cases as uc_mod
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 README = REPO / 'README.md'
-HINT = 'run UPDATE_README=1 pytest test/test_law_lists.py'
+HINT = 'run UPDATE_README=1 pytest test/system/test_law_lists.py'
 
 #: the families whose law list the README shows between ``<!-- law-list:<family> -->``
 README_LISTS = {'dp': DP}

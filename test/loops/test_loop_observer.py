@@ -32,7 +32,7 @@ from marine_gnc.loops.observer import (ACHIEVED_TAU, CONTROL_TAU, Estimate, GNSS
 from marine_gnc.models.vessel import load_vessel
 
 VESSEL = load_vessel('supply_vessel')
-BAG = Path(__file__).resolve().parent / 'data' / 'golden' / 'dp_demo_pid_bag'
+BAG = Path(__file__).resolve().parents[1] / 'data' / 'golden' / 'dp_demo_pid_bag'
 DATUM = (math.radians(63.4400), math.radians(10.4000))
 PSI = math.radians(30.0)
 
@@ -143,7 +143,7 @@ def test_pure_no_rclpy():
             'print(any(m.split(".")[0] in ("rclpy", "rosidl_runtime_py", "sensor_msgs") '
             'for m in sys.modules))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         check=True, cwd=Path(__file__).resolve().parent.parent)
+                         check=True, cwd=Path(__file__).resolve().parents[2])
     assert out.stdout.strip() == 'False'
 
 

@@ -7,7 +7,7 @@ waves in the measurements) run in one process on the nodes' own loop objects
 set point 10 m N, 10 m E, 30 deg is commanded at 20 s and reached by about 150 s. Faults
 start at 250 s, in steady station keeping, unless stated otherwise.
 
-Run alone: ``.venv/bin/python -m pytest -q test/faults``.
+Run alone: ``.venv/bin/python -m pytest -q test/loops/test_dp_faults.py``.
 """
 
 from __future__ import annotations
