@@ -15,7 +15,7 @@ Then: ros2 topic pub --once autopilot/depth std_msgs/msg/Float64
 "{data: 10.0}".
 
 The description is built by marine_gnc.runs.use_cases.generate_launch_description, which
-imports launch and launch_ros (test/test_launch_files.py checks it without them).
+imports launch and launch_ros (test/system/test_launch_files.py checks it without them).
 """
 
 from marine_gnc.runs.use_cases import generate_launch_description as _use_case

@@ -18,7 +18,7 @@ Then publish the route on guidance/waypoints (nav_msgs/Path in map_ned,
 any reliable QoS).
 
 The description is built by marine_gnc.runs.use_cases.generate_launch_description, which
-imports launch and launch_ros (test/test_launch_files.py checks it without them).
+imports launch and launch_ros (test/system/test_launch_files.py checks it without them).
 """
 
 from marine_gnc.runs.use_cases import generate_launch_description as _use_case

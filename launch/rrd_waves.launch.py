@@ -14,7 +14,7 @@ Roll damping off and on: ros2 service call rrd/enable
 std_srvs/srv/SetBool "{data: false}".
 
 The description is built by marine_gnc.runs.use_cases.generate_launch_description, which
-imports launch and launch_ros (test/test_launch_files.py checks it without them).
+imports launch and launch_ros (test/system/test_launch_files.py checks it without them).
 """
 
 from marine_gnc.runs.use_cases import generate_launch_description as _use_case

@@ -2,7 +2,7 @@
 # container_ship.yaml) along a route of four waypoints in a 0.5 m/s current setting East:
 # LOS or integral LOS -> third-order heading reference -> the `pid` heading autopilot of
 # issue 3 (Nomoto model identified at 7 m/s) and a speed PI on the shaft. Used by
-# test/test_los.py (acceptance 3 of issue 5). All numbers are assumptions of this scenario.
+# test/unit/test_los.py (acceptance 3 of issue 5). All numbers are assumptions of this scenario.
 name: container_route
 description: "Container ship, 4 waypoints (about 23 km), 0.5 m/s current, LOS/ILOS + pid"
 vessel: container_ship

@@ -1,6 +1,6 @@
 # CyberShip II S-path of Fossen's Handbook Section 13.3.12 (Fossen et al. 2003a experiment):
 # LOS guidance -> three first-order filters -> LOS backstepping (Theorem 13.2) -> thrust and
-# rudder. Used by test/test_los.py (in-process closed loop); every number from Section
+# rudder. Used by test/unit/test_los.py (in-process closed loop); every number from Section
 # 13.3.12 unless marked.
 name: cs2_spath
 description: "CS2 S-path, 8 waypoints, u_d = 0.1 m/s, enclosure LOS, R = acceptance = L"

@@ -2,7 +2,7 @@
 # scenario runner: the container ship keeping its course in the documented wave condition
 # with roll damping on (the controller's default). The same run with
 # --set rrd_controller.enabled=false is the autopilot-only baseline; the roll reduction
-# (13.135) is 1 - std(p with RRD) / std(p without) (test/test_use_cases.py).
+# (13.135) is 1 - std(p with RRD) / std(p without) (test/system/test_use_cases.py).
 name: rrd_waves
 description: "Container ship in quartering seas (Hs 2 m, Tp 8 s), rudder-roll damping"
 params: rrd_waves

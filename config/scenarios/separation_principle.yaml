@@ -1,7 +1,7 @@
 # Fossen (2011) §13.3.9 experiment in simulation: pd_bias (13.452) with the passive observer
 # (§11.4.1), no integral action. Supply vessel of Example 13.4 (the book's model ship scaled
 # 1:70 is a supply vessel too). The nodes and pd_bias with bias feedforward:
-# config/params/dp_passive.yaml (launch/dp_passive.launch.py); test/test_passive_dp.py runs
+# config/params/dp_passive.yaml (launch/dp_passive.launch.py); test/unit/test_passive_dp.py runs
 # the same timeline in-process.
 #
 # 0-350 s no disturbance; 350 s wind step from about 30 deg off the port bow (heading -150

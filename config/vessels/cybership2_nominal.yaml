@@ -75,7 +75,7 @@ propulsion:
 # Defaults of the nodes for this craft (issue 15): what `vessel:=cybership2_nominal` alone
 # gives (marine_gnc/loops/craft_defaults.py); explicit parameters override them. The values
 # are those of the S-path experiment, config/scenarios/cs2_spath.yaml (and of the runs of
-# test/test_los_node.py and the cs2_spath golden run, which give them explicitly).
+# test/nodes/test_los_node.py and the cs2_spath golden run, which give them explicitly).
 defaults:
   simulator:
     initial_speed: 0.1          # start at the S-path speed u_d (m/s) [H 13.3.12]; the

@@ -36,7 +36,7 @@ on the bias, and
   integrals per step length, still exact for every heading. This path discretizes in scaled
   coordinates (:mod:`marine_gnc.estimation.common`) so that the small blocks of Phi and Q_d
   keep their relative accuracy (1e-9 against a brute-force discretization of the NED model,
-  test/test_discretization.py).
+  test/unit/test_discretization.py).
 
 Nothing else is rotated: the WF states are in NED with their own (any diagonal) noise, the
 velocity noise is in BODY and the bias time constant is the same in all DOF.

@@ -40,7 +40,7 @@ same North and East (the default):
   (dt, mask, psi), so a heading held over several steps costs one exponential (a new
   heading every step: about 250 us per predict against 50 us on the cached path).
 
-Both are exact for the frozen-heading model (test/test_discretization.py: 1e-9 against a
+Both are exact for the frozen-heading model (test/unit/test_discretization.py: 1e-9 against a
 brute-force discretization of the NED model). Hand-written (no library has this observer);
 the structure follows :mod:`marine_gnc.estimation.kalman` so that either observer runs behind
 the same node shell.

@@ -15,7 +15,7 @@ per node. Parameters come per node from a params file with one section per node 
 With the ``simulator`` in the set, its stepping loop drives the executor: it runs the other
 nodes' callbacks while it waits for the command of a lockstep period, so one thread closes
 the loop (no hand-over between threads, no lock) and a seeded lockstep run gives the ground
-truth of the separate-process run bit for bit (``test/test_stack.py``). Without it, the
+truth of the separate-process run bit for bit (``test/system/test_stack.py``). Without it, the
 executor spins until SIGINT/SIGTERM.
 
 An unknown node name ends the command with one line and exit code 2, as does a bad

@@ -5,7 +5,7 @@
 four-process lockstep run wires them, and passes every value through what the ROS interface
 does to it (:mod:`marine_gnc.core.frames`: stamps rounded to the nanosecond, the GNSS fix through
 latitude/longitude in degrees, headings through quaternions). A seeded run therefore gives the
-same trajectory as the four-process lockstep run, bit for bit (``test/test_dp_stack.py``
+same trajectory as the four-process lockstep run, bit for bit (``test/loops/test_dp_stack.py``
 against the golden runs), at a fraction of the cost: no DDS, no processes.
 
 One control period, in the order of the lockstep run: the plant steps to the period's end and
@@ -47,7 +47,7 @@ DEFAULT_DATUM = (DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON)
 
 @dataclass
 class Trace:
-    """What a run published, one row per message (the columns of ``test/golden.py``).
+    """What a run published, one row per message (the columns of ``test/support/golden.py``).
 
     ``ground_truth``: t, x, y, z, quaternion x y z w, u, v, w, p, q, r (``ground_truth/odom``);
     ``command``: t, position..., velocity..., effort... (``actuators/command``); ``tau``:

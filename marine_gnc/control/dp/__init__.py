@@ -28,7 +28,7 @@ change.)
 Adding a DP law: its module (the class, a :class:`DPLaw` with ``name``, ``summary``,
 ``PARAMS``, ``from_vessel`` and ``from_params``), its test, and one registration line in
 ``registry.py``. The lists of laws in the README, the node's docstring and the launch file
-follow the registry (``test/test_law_lists.py``).
+follow the registry (``test/system/test_law_lists.py``).
 
 This package's ``__init__`` imports nothing: import the module you need.
 """
