@@ -55,7 +55,7 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m flake8 --max-line-length 99 $(wildcard $(LINT_PATHS))
 
-# Three lanes, each a pytest run (markers set in test/conftest.py): (1) the in-process tests
+# Three lanes, each a pytest run (markers set in the test files): (1) the in-process tests
 # and the seeded lockstep runs, three modules at a time on the 2 cores (pytest-xdist: their
 # results do not depend on the load, and a third worker fills the cores while the others
 # start processes: 520 s against 584-664 s with two); (2) the nodes outside lockstep

@@ -21,6 +21,8 @@ import pytest
 from support.fault_harness import DPLoop, SETPOINT
 from marine_gnc.core.kinematics import ssa
 
+pytestmark = pytest.mark.slow
+
 FAULT_AT = 250.0
 
 

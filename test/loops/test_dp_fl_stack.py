@@ -26,6 +26,8 @@ from marine_gnc.runs import analysis, batch
 from marine_gnc.runs.dp_stack import scenario_stack
 from marine_gnc.runs.scenario import load_scenario
 
+pytestmark = pytest.mark.slow
+
 CORNERS = [(0.8, 0.8), (0.8, 1.2), (1.2, 0.8), (1.2, 1.2)]
 
 

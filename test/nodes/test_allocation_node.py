@@ -19,6 +19,8 @@ from marine_gnc.nodes import common as c
 from marine_gnc.nodes.allocation import AllocationNode, actuator_name
 from support.rosutil import NodeHarness
 
+pytestmark = pytest.mark.paced
+
 TIMEOUT = 0.4       # tau_timeout used here (s)
 LAYOUT = load_vessel('supply_vessel').layout
 TAU = np.array([5e4, 2e4, 1e6])

@@ -28,6 +28,8 @@ from marine_gnc.bags import BagWriter
 from marine_gnc.nodes import analyze
 from marine_gnc.runs import analysis
 
+pytestmark = pytest.mark.paced
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 T0, T1 = 1000, 1100
@@ -284,6 +286,7 @@ def _damaged_odom_bag(path: Path) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_bag_player_exits_1_when_it_stops_on_a_damaged_bag(tmp_path):
     from support.rosutil import start_node
     bag = _damaged_odom_bag(tmp_path / 'd')
@@ -295,6 +298,7 @@ def test_bag_player_exits_1_when_it_stops_on_a_damaged_bag(tmp_path):
     assert 'playback stopped after' in text and 'Traceback' not in text
 
 
+@pytest.mark.slow
 def test_bag_player_started_after_a_subscriber_delivers_every_message(tmp_path, domain_id):
     """Issue 23 item 5: a subscriber is up (its node created and spinning) before the
     player process starts with its defaults; the player waits until the subscriber it sees

@@ -26,6 +26,8 @@ from marine_gnc.nodes import common as c
 from marine_gnc.nodes.autopilot import Autopilot
 from support.rosutil import REPO, NodeHarness, Probe, start_node, stop
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 TIMEOUT = 1.0     # state_timeout used in-process (s)
 D = math.radians
 

@@ -44,6 +44,8 @@ import yaml
 from marine_gnc import bags
 from marine_gnc.bags import BagError, BagReader, BagWriter, qos_profile_dict, recover_bag
 
+pytestmark = pytest.mark.paced
+
 HERE = Path(__file__).resolve().parents[1]          # test/
 sys.path.insert(0, str(HERE))
 
@@ -507,6 +509,7 @@ def _rate_publisher(tmp_path: Path, log: Path, rate: int, duration: int):
                                 start_new_session=True)
 
 
+@pytest.mark.slow
 def test_recorder_sigkilled_mid_run_loses_at_most_one_second(tmp_path, domain_id, capsys):
     """bag_recorder (defaults: MCAP, flush_interval 0.5 s) and a publisher process; the
     recorder is SIGKILLed 10 s into the publisher's 30 s run."""
@@ -576,6 +579,7 @@ def test_recorder_sigkilled_mid_run_loses_at_most_one_second(tmp_path, domain_id
     assert f'played {n} messages' in player.log_path.read_text()
 
 
+@pytest.mark.slow
 def test_recorder_on_a_full_disk_warns_closes_the_bag_and_exits_1(tmp_path, domain_id):
     """bag_recorder writing to a 3 MiB tmpfs (skipped where mount is not permitted) while a
     publisher sends odometry and IMU at 200 Hz: one WARN when the free space falls below

@@ -39,6 +39,8 @@ from sensor_msgs.msg import Imu, JointState
 from marine_gnc.nodes import common as c
 from support.rosutil import Probe, REPO, start_node, stop
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced, pytest.mark.alone]
+
 PERIOD = 0.1
 
 

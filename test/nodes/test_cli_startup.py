@@ -28,6 +28,8 @@ import pytest
 from support.rosutil import REPO
 from support.executables import CLI_TOOLS, EXECUTABLES
 
+pytestmark = pytest.mark.slow
+
 NODE_EXES = [e for e in EXECUTABLES if e not in CLI_TOOLS]
 #: nodes that need a parameter to start (test_package.NODE_ARGS)
 GOLDEN_BAG = str(REPO / 'test' / 'data' / 'golden' / 'dp_demo_pid_bag')

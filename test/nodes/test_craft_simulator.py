@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 from nav_msgs.msg import Odometry
+import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
@@ -16,6 +17,8 @@ from marine_gnc.models.linearize import trim
 from marine_gnc.nodes import common as c
 from marine_gnc.nodes.simulator import is_craft_vessel, Simulator
 from support.rosutil import Probe, start_node, stop
+
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
 
 DELTA = math.radians(10.0)
 T_END = 60.0

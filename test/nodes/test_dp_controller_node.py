@@ -19,6 +19,8 @@ from marine_gnc.nodes import common as c
 from marine_gnc.nodes.dp_controller import DPController, bias_from_wrench
 from support.rosutil import NodeHarness
 
+pytestmark = pytest.mark.paced
+
 TIMEOUT = 0.3     # state_timeout used here (s)
 
 

@@ -32,6 +32,8 @@ from sensor_msgs.msg import Imu, NavSatFix
 from marine_gnc.nodes import common as c
 from support.rosutil import Probe, start_node, stop
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 NODES = ('kalman_observer', 'dp_controller', 'allocation', 'simulator')
 RTF = 2.0
 AHEAD = 1000.0

@@ -25,6 +25,8 @@ from marine_gnc.nodes import common as c
 from marine_gnc.nodes.kalman_observer import KalmanObserver
 from support.rosutil import NodeHarness
 
+pytestmark = pytest.mark.paced
+
 ETA = np.array([20.0, -8.0, math.radians(30.0)])
 ANT = load_vessel().gnss_antenna
 

@@ -11,12 +11,15 @@ first commands come from the first periods with a fix, as in a run started all a
 
 from __future__ import annotations
 
+import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from marine_gnc.nodes import common as c
 from support.rosutil import Probe, start_node, stop
+
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
 
 DP = {'use_sim_time': True}
 

@@ -27,6 +27,8 @@ from marine_gnc.nodes import common as c
 from marine_gnc.nodes.los_guidance import ACTIVE_LEG, LosGuidanceNode, path_to_waypoints
 from support.rosutil import REPO, NodeHarness, Probe, route_msg, start_node, stop
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 #: publish one nav_msgs/Path (reliable, transient local) like ``ros2 topic pub --once``
 ROUTE_PUB = r'''
 import json, sys, time

@@ -23,6 +23,8 @@ from sensor_msgs.msg import Imu
 from marine_gnc.nodes import common as c
 from support.rosutil import Probe, start_node, stop
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 NODES = ('kalman_observer', 'dp_controller', 'allocation', 'simulator')
 SETPOINT = (10.0, 10.0, math.radians(30.0))
 

@@ -13,12 +13,15 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+import pytest
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from marine_gnc.core.kinematics import Rz, ned_to_llh
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
 from support.rosutil import Probe, start_node, stop
+
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
 
 ETA = np.array([20.0, -8.0, math.radians(30.0)])
 ANT = load_vessel().gnss_antenna

@@ -27,6 +27,8 @@ from marine_gnc.nodes import common as c
 from marine_gnc.nodes.rrd_controller import RRDControllerNode
 from support.rosutil import REPO, NodeHarness, Probe, start_node, stop
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 T_PHASE = 600.0     # simulated seconds per phase (off, on, off)
 T_SETTLE = 60.0     # skipped after each switch
 PERIOD = 0.5        # control period (s): 2 Hz is ample for a 30 s roll period

@@ -12,6 +12,8 @@ from std_msgs.msg import Float64
 from marine_gnc.nodes import common as c
 from support.rosutil import REPO, Probe
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 
 def _run(args, timeout=30):
     env = dict(os.environ)

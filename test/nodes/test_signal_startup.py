@@ -23,6 +23,8 @@ import pytest
 
 from support.rosutil import REPO
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 GROUP = ('simulator', 'kalman_observer', 'dp_controller', 'allocation')
 #: s from the signal to the process's exit
 EXIT_BOUND = 3.0

@@ -4,6 +4,7 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
+import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
@@ -13,6 +14,8 @@ from sensor_msgs.msg import Imu, JointState, NavSatFix
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.nodes import common as c
 from support.rosutil import Probe, start_node, stop
+
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
 
 
 def _refused(probe, topic):

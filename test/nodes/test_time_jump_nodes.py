@@ -27,6 +27,8 @@ from std_srvs.srv import Trigger
 from marine_gnc.nodes.common import sec_to_stamp
 from support.rosutil import NodeHarness
 
+pytestmark = pytest.mark.paced
+
 #: node module -> (class, input topic, message type)
 NODES = {
     'kalman_observer': ('KalmanObserver', 'imu/data', Imu),

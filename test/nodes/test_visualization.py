@@ -34,6 +34,8 @@ from marine_gnc.nodes import common as c
 from marine_gnc.core.params import defaults
 from support.rosutil import REPO, Probe, route_msg, start_node, stop
 
+pytestmark = pytest.mark.paced
+
 SUPPLY_L, SUPPLY_B = 76.2, 18.0
 ROUTE = [[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]]
 

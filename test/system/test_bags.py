@@ -30,6 +30,8 @@ import yaml
 from marine_gnc import bags
 from marine_gnc.bags import BagError, BagReader, BagWriter
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 

@@ -16,6 +16,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 LAWS = ('pid', 'lqr', 'fl_ned')
 #: the laws run composed in the runner's process (the others as four processes)
 COMPOSED = ('lqr', 'fl_ned')

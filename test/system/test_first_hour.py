@@ -36,6 +36,8 @@ from marine_gnc.nodes.los_guidance import ACTIVE_LEG
 from marine_gnc.runs.scenario import reached_in_order
 from support.rosutil import Probe, route_msg, start_node, stop
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 GT = {'state/odom': 'ground_truth/odom'}
 #: how simulated time runs (not the craft): lockstep, started paused. los_guidance is not
 #: part of the lockstep (the simulator waits for the autopilot's command only), so its

@@ -35,6 +35,8 @@ from rosgraph_msgs.msg import Clock
 from marine_gnc.nodes import common as c
 from support.rosutil import Probe, REPO, start_node, stop
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced, pytest.mark.alone]
+
 #: simulated seconds of each dp_demo run (two runs, one under load): 120 s in CI, about 30 s
 #: of wall; LOCKSTEP_LOAD_DURATION=600 for the full pair of issue 14 (about 70 s)
 DURATION = float(os.environ.get('LOCKSTEP_LOAD_DURATION', '120'))

@@ -15,6 +15,8 @@ import pytest
 
 from support.lockstep_runs import ground_truth_run, LOOPS, T_END
 
+pytestmark = pytest.mark.slow
+
 
 # the container-ship autopilot and passive_observer + pd_bias pairs run under a CPU hog in
 # test_lockstep_load.py (the same loops, the stronger check); this one keeps the third

@@ -26,6 +26,8 @@ from rosgraph_msgs.msg import Clock
 from marine_gnc.nodes import common as c
 from support.rosutil import Probe, start_node, stop
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 #: simulated seconds compared (150 control periods)
 T_END = 15.0
 NODES = ('simulator', 'kalman_observer', 'dp_controller', 'allocation')

@@ -20,6 +20,8 @@ from rclpy.context import Context
 
 from support.executables import CLI_TOOLS, EXECUTABLES
 
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
+
 REPO = Path(__file__).resolve().parents[2]
 PKG = 'marine_gnc'
 PYVER = f'python{sys.version_info.major}.{sys.version_info.minor}'

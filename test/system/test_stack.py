@@ -25,6 +25,8 @@ from support import golden
 from marine_gnc.nodes.stack import NODES
 from support.rosutil import REPO, stop
 
+pytestmark = pytest.mark.slow
+
 
 def start_stack(names, params: dict, tmp, remap: dict | None = None):
     """``python -m marine_gnc.nodes.stack NAMES`` with one params file section per node."""

@@ -28,10 +28,13 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 import numpy as np
+import pytest
 import yaml
 
 from marine_gnc.nodes.common import stamp_to_sec
 from marine_gnc.runs import analysis
+
+pytestmark = pytest.mark.slow
 
 REPO = Path(__file__).resolve().parents[2]
 CLOCKS = ('/clock', '/vessel1/clock', '/vessel2/clock')

@@ -20,10 +20,13 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 import yaml
 
 from marine_gnc.runs import analysis
 from marine_gnc.runs.scenario import load_scenario
+
+pytestmark = [pytest.mark.slow, pytest.mark.paced]
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -151,6 +151,7 @@ def _runner_bag(tmp, composed: bool, duration: float = 20.0) -> dict:
     return msgs
 
 
+@pytest.mark.slow
 def test_composed_and_separate_runner_bags_have_equal_bytes(tmp_path):
     """dp_demo for 20 s through the runner, --composed and four processes: the ground
     truth, commands, tau and estimates in the two bags are equal byte for byte (padding

@@ -96,6 +96,7 @@ def test_coriolis_is_skew_symmetric():
         assert abs(nu @ v.C(nu) @ nu) < 1e-6 * np.abs(v.C(nu)).max()
 
 
+@pytest.mark.slow
 def test_damping_dissipates_and_vessel_drifts_with_current():
     v = load_vessel()
     for _ in range(50):

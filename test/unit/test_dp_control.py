@@ -67,6 +67,7 @@ def test_closed_loop_reaches_and_holds(name, tau_max):
     assert np.all(err[:, :2].max(axis=0) < 1.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('name', ['pid', 'lqr'])
 def test_saturated_step_stays_bounded(name):
     """A raw setpoint step (no smoothing) against tight limits: bounded, converges."""
@@ -87,6 +88,7 @@ def test_saturated_step_stays_bounded(name):
     assert abs(f[2]) <= lim[2] * (1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_bias_feedforward_pd():
     """PD + bias feedforward -R^T b (13.451) holds a constant NED bias without integral."""
     b = np.array([5e4, -3e4, 1e6])

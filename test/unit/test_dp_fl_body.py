@@ -34,6 +34,8 @@ from marine_gnc.loops.dp import (STOP_TOLERANCE, VELOCITY_SETPOINT, DPControlLoo
 from marine_gnc.models.vessel import load_vessel
 from support.dp_loop import values
 
+pytestmark = pytest.mark.paced
+
 V = load_vessel()
 NO_CURRENT = np.zeros(2)
 LAM = np.array([0.1, 0.15, 0.2])
@@ -484,6 +486,7 @@ criteria:
 """
 
 
+@pytest.mark.slow
 def test_velocity_setpoint_across_processes(tmp_path, domain_id):
     """Acceptance 2 (velocity law): simulator, kalman_observer, dp_controller (fl_body) and
     allocation in their own processes, lockstep sim time, the dp_demo environment (the

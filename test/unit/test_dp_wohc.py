@@ -293,6 +293,7 @@ def _window(rows, w):
     return rows[(rows[:, 0] >= w[0]) & (rows[:, 0] < w[1])]
 
 
+@pytest.mark.slow
 def test_dp_demo_heading_settles_within_3_deg_of_the_weather(demo):
     rows, _, st = demo
     a = _window(rows, W1)
@@ -307,6 +308,7 @@ def test_dp_demo_heading_settles_within_3_deg_of_the_weather(demo):
     assert st.refused == []
 
 
+@pytest.mark.slow
 def test_dp_demo_follows_a_30_deg_weather_change(demo):
     rows, _, _ = demo
     a, b = _window(rows, W1), _window(rows, W2)
@@ -338,6 +340,7 @@ def _jump(st, law):
     return np.abs(_taus(b, 1)[0] - _taus(a, 1)[0])
 
 
+@pytest.mark.slow
 def test_dp_demo_switch_to_and_from_wohc_is_bumpless(demo):
     """In the running loop (``ros2 param set /dp_controller law ...``): pid -> wohc is pid's
     own command at the first step; wohc -> pid (the setpoint heading untouched: the reference

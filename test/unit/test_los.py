@@ -380,6 +380,7 @@ def run_container(method: str, sigma: float = 0.0):
     return Run(t, None, e, leg.astype(int), None, None, None, None, u, reached, None)
 
 
+@pytest.mark.slow
 def test_container_ship_route_in_current_los_into_pid_autopilot():
     """Acceptance 3: full-scale route in a 0.5 m/s current, LOS and ILOS into ``pid``."""
     s = CONTAINER

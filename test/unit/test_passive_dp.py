@@ -177,6 +177,7 @@ def test_passive_observer_refuses_nan_and_gates_outliers():
     assert obs.counters.resets == 1 and abs(obs.eta[0] - 80.0) < 1.0
 
 
+@pytest.mark.slow
 def test_separation_principle_experiment(experiment):
     """Acceptance 1: error < 1 m / 2 deg within 150 s of each step; bias within 10 %."""
     a = experiment
@@ -209,6 +210,7 @@ def test_separation_principle_experiment(experiment):
     assert mean_err < 0.10 and err30 < 0.10 and yaw < 0.10
 
 
+@pytest.mark.slow
 def test_wave_motion_stays_out_of_the_thrust(experiment):
     """Acceptance 1: thrust power near omega_0 < 10 % of an unfiltered design's."""
     a = experiment
@@ -223,6 +225,7 @@ def test_wave_motion_stays_out_of_the_thrust(experiment):
         assert pf / pu < 0.10, (dof, pf / pu)
 
 
+@pytest.mark.slow
 def test_passive_and_kalman_on_identical_recorded_inputs(experiment):
     """Acceptance 2: both observers, replayed on the same GNSS/heading/tau: LF RMS < 0.5 m."""
     a = experiment
@@ -288,6 +291,7 @@ def squares():
     return {name: square_run(name) for name in ('backstepping', 'backstepping_accel')}
 
 
+@pytest.mark.slow
 def test_backstepping_tracks_square(squares):
     """Acceptance 3: both laws track the smooth 50 m square within 0.5 m."""
     print()
@@ -438,6 +442,7 @@ def wopc():
     return settle, law
 
 
+@pytest.mark.slow
 def test_wopc_turns_into_the_weather_and_holds_position(wopc):
     """Acceptance 4: heading within 3 deg of beta_e, position within 2 m of (N_d, E_d)."""
     a, law = wopc
@@ -452,6 +457,7 @@ def test_wopc_turns_into_the_weather_and_holds_position(wopc):
     assert pe.max() < 2.0
 
 
+@pytest.mark.slow
 def test_wopc_saves_thrust_against_fixed_heading_dp(wopc):
     """Acceptance 4: mean total thrust <= 60 % of DP holding a heading 60 deg off the weather."""
     a, _ = wopc
@@ -472,6 +478,7 @@ def test_wopc_saves_thrust_against_fixed_heading_dp(wopc):
     assert th_wopc <= 0.6 * th_dp
 
 
+@pytest.mark.slow
 def test_wopc_follows_turning_weather():
     """Acceptance 4: weather turning 30 -> 60 deg over 600 s: heading follows, position < 2 m."""
     def beta(t):

@@ -311,6 +311,7 @@ def test_course_keeping_in_waves_linearized_model_reduces_roll_30_percent(ship, 
     assert r['rudder_max_deg'] <= 20.0 + 1e-9
 
 
+@pytest.mark.slow
 def test_course_keeping_in_waves_nonlinear_model_reduces_roll_30_percent(ship, waves, tmp_path):
     A, B, _ = rrd.container_design_model(ship, U0, 'book')
     d = rrd.lq_rrd(A, B)             # Example 13.3's gains on the nonlinear ship
@@ -335,6 +336,7 @@ def fin_setup(ship):
     return A, B, E, fins, b_fin
 
 
+@pytest.mark.slow
 def test_fins_and_rudder_reduce_roll_50_percent(ship, waves, linear_loads, fin_setup):
     A, B, E, fins, b_fin = fin_setup
     Bu = np.hstack((B, b_fin[:, None]))
@@ -353,6 +355,7 @@ def test_fins_and_rudder_reduce_roll_50_percent(ship, waves, linear_loads, fin_s
     assert fin_deg <= math.degrees(fins.alpha_max) + 1e-9
 
 
+@pytest.mark.slow
 def test_fin_only_stabilizer_with_course_autopilot(ship, waves, fin_setup):
     A, B, E, fins, b_fin = fin_setup
     d = rrd.fin_only_design(A, B, b_fin)
