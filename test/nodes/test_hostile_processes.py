@@ -357,6 +357,8 @@ def _rss_kb(pid: int) -> int:
     return 0
 
 
+# a 10 kHz publisher loads a core itself: with the CPU hogs, one at a time, last
+@pytest.mark.alone
 @pytest.mark.parametrize('kind,node', [('imu', 'kalman_observer'), ('setpoint', 'dp_controller')])
 def test_a_10_khz_flood_for_20_s_keeps_the_commands(stack, kind, node):
     """A 10 kHz flood (copies of the live IMU message; or the hold setpoint) for 20 s: the
