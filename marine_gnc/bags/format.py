@@ -10,6 +10,7 @@ profiles as rosbags and rosbag2 store them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from io import StringIO
 import os
 from pathlib import Path
 import struct
@@ -35,7 +36,7 @@ class BagError(Exception):
 
 def jazzy_typestore():
     """rosbags' typestore of ROS 2 Jazzy's message types."""
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_typestore  # lazy: rosbags costs 20-100 ms at import
     return get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -87,7 +88,7 @@ def _merged(ops: list) -> list:
 
 def _plan_node(typestore, node, ops: list) -> None:
     """Append the ops of one field (a rosbags field node) to ``ops``."""
-    from rosbags.interfaces import Nodetype
+    from rosbags.interfaces import Nodetype  # lazy: rosbags costs 20-100 ms at import
     kind, detail = node
     if kind == Nodetype.NAME:
         ops.extend(_pad_plan(typestore, detail))
@@ -196,6 +197,7 @@ def qos_profile_dict(reliability: str = 'reliable', durability: str = 'volatile'
 
 
 def _to_qos(p: dict):
+    # lazy: rosbags costs 20-100 ms at import
     from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                     QosReliability, QosTime)
     # rosbag2 writes "infinite" durations as max int64 ns split into sec / nsec
@@ -212,7 +214,7 @@ def _to_qos(p: dict):
 def _qos_yaml(qos: list) -> str:
     """The ``offered_qos_profiles`` string of an MCAP channel (version 9), as rosbag2 and
     rosbags write it: the YAML of the list of profiles."""
-    from rosbags.rosbag2.metadata import dump_qos_v9
+    from rosbags.rosbag2.metadata import dump_qos_v9  # lazy: rosbags costs 20-100 ms at import
     dumped = dump_qos_v9(list(qos))
     if isinstance(dumped, str):
         return dumped
@@ -270,8 +272,7 @@ def metadata_info(storage: str, splits: list, topics: list[TopicInfo], custom_da
 
 def _yaml_text(data: Any) -> str:
     """``data`` as block-style YAML (ruamel safe dumper, as rosbag2's metadata)."""
-    from io import StringIO
-    from ruamel.yaml import YAML
+    from ruamel.yaml import YAML  # lazy: ruamel.yaml costs 25 ms at import
     yaml = YAML(typ='safe')
     yaml.default_flow_style = False
     stream = StringIO()
@@ -292,7 +293,7 @@ def write_metadata(path: Path, info: dict) -> None:
 def check_bag_metadata(meta_path: Path | str) -> dict:
     """The ``rosbag2_bagfile_information`` of a ``metadata.yaml``; :class:`BagError` naming
     the file when it is unreadable or has an unknown storage id."""
-    from ruamel.yaml import YAML
+    from ruamel.yaml import YAML  # lazy: ruamel.yaml costs 25 ms at import
     meta_path = Path(meta_path)
     try:
         info = YAML(typ='safe').load(meta_path.read_text(encoding='utf-8'))

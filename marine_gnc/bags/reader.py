@@ -60,7 +60,7 @@ class BagReader:
         self._reader = None
 
     def __enter__(self) -> 'BagReader':
-        from rosbags.highlevel import AnyReader
+        from rosbags.highlevel import AnyReader  # lazy: rosbags costs 20-100 ms at import
         try:
             self._reader = AnyReader([self.path], default_typestore=jazzy_typestore())
             self._reader.open()
@@ -138,7 +138,7 @@ class BagReader:
         DDS / rclpy serialize e.g. a JointState with empty float64 sequences 8 bytes longer
         than its content, which rosbags' strict size check calls a mismatch.
         """
-        from rosbags.serde import SerdeError
+        from rosbags.serde import SerdeError  # lazy: rosbags costs 20-100 ms at import
         ts = self.reader.typestore
         try:
             return ts.deserialize_cdr(raw, msgtype)

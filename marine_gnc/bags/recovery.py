@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
+from io import BytesIO
+import mmap
 import os
 from pathlib import Path
 import re
@@ -106,8 +108,7 @@ def _u64(buf: bytes, off: int) -> int:
 
 
 def _stream(buf: bytes, start: int, end: int):
-    from io import BytesIO
-    from mcap.data_stream import ReadDataStream
+    from mcap.data_stream import ReadDataStream  # lazy: mcap costs 20-60 ms at import
     return ReadDataStream(BytesIO(buf[start:end]))
 
 
@@ -117,8 +118,8 @@ def _read_chunk(buf: bytes, pos: int) -> tuple[list, int]:
     Raises (ValueError, EOFError, mcap errors) unless the record is whole, its lengths agree
     with its content and the CRC of its content matches.
     """
-    from mcap.records import Chunk
-    from mcap.stream_reader import breakup_chunk
+    from mcap.records import Chunk  # lazy: mcap costs 20-60 ms at import
+    from mcap.stream_reader import breakup_chunk  # lazy: mcap costs 20-60 ms at import
     if len(buf) - pos < 9:
         raise EOFError('record header cut off')
     length = _u64(buf, pos + 1)
@@ -149,7 +150,7 @@ def _next_chunk(buf: bytes, start: int, limit: int) -> int | None:
 def _summary_records(buf: bytes) -> tuple[int | None, list]:
     """(summary start, its schemas and channels) of a file whose footer and summary CRC are
     intact; (None, []) otherwise."""
-    from mcap.records import Channel, Schema
+    from mcap.records import Channel, Schema  # lazy: mcap costs 20-60 ms at import
     n = len(buf)
     f = n - 8 - _FOOTER_LEN
     if f < 8 or buf[n - 8:] != _MAGIC or buf[f] != _OP_FOOTER or _u64(buf, f + 1) != 20:
@@ -177,6 +178,7 @@ class _Scanner:
     ``scan``, the records kept to ``sink`` (schema and channel ids mapped to the sink's)."""
 
     def __init__(self, buf: bytes, sink):
+        # lazy: mcap costs 20-60 ms at import
         from mcap.records import Channel, Message, Metadata, Schema
         self.kinds = Schema, Channel, Message, Metadata
         self.buf = buf
@@ -349,7 +351,7 @@ def _scan_mcap(buf: bytes, sink=None) -> _Scan:
 
 
 def _topic_qos(channel) -> list:
-    from ruamel.yaml import YAML
+    from ruamel.yaml import YAML  # lazy: ruamel.yaml costs 25 ms at import
     text = channel.metadata.get('offered_qos_profiles', '')
     try:
         qos = YAML(typ='safe').load(text) if text else []
@@ -361,7 +363,7 @@ def _topic_qos(channel) -> list:
 def _type_hash(typestore, msgtype: str, schema) -> str:
     if msgtype not in typestore.fielddefs and schema is not None and \
             schema.encoding == 'ros2msg':
-        from rosbags.typesys import get_types_from_msg
+        from rosbags.typesys import get_types_from_msg  # lazy: rosbags costs 20-100 ms at import
         try:
             typestore.register(get_types_from_msg(schema.data.decode(), msgtype))
         except Exception:   # a definition rosbags cannot parse: no hash, still readable
@@ -375,7 +377,6 @@ def _type_hash(typestore, msgtype: str, schema) -> str:
 def _map(path: Path):
     """The bytes of ``path``, memory-mapped read-only (a bag larger than memory is read
     by pages); an empty file as b''."""
-    import mmap
     with open(path, 'rb') as f:
         if os.fstat(f.fileno()).st_size == 0:
             return b''
@@ -467,7 +468,7 @@ def recover_bag(path: Path | str, output: Path | str | None = None) -> Recovery:
         that exists, a write that fails (``ENOSPC`` ...), a rewritten file that does not read
         back.
     """
-    from mcap.writer import CompressionType, Writer
+    from mcap.writer import CompressionType, Writer  # lazy: mcap costs 20-60 ms at import
     path = Path(path)
     files, out, old = _inputs(path, output)
     typestore = jazzy_typestore()

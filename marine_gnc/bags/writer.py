@@ -98,7 +98,7 @@ class _McapFile:
     """
 
     def __init__(self, path: Path, typestore):
-        from mcap.writer import CompressionType, Writer
+        from mcap.writer import CompressionType, Writer  # lazy: mcap costs 20-60 ms at import
         self.path = path
         self.typestore = typestore
         try:
@@ -297,6 +297,7 @@ class BagWriter:
             for key, value in self.custom_data.items():
                 self._writer.add_metadata(CUSTOM_DATA_RECORD, {key: value})
         else:
+            # lazy: rosbags costs 20-100 ms at import
             from rosbags.rosbag2 import StoragePlugin, Writer
             # rosbags writes <dir>/<dir>.<ext>: a scratch directory per split, moved on close
             self._writer = Writer(self.path / stem, version=VERSION,
@@ -423,6 +424,7 @@ class BagWriter:
             if msgdef is None:
                 raise BagError(f'{self.path}: message type {msgtype!r} of {topic} is not in '
                                f'the Jazzy typestore and no definition was given')
+            # lazy: rosbags costs 20-100 ms at import
             from rosbags.typesys import get_types_from_msg
             try:
                 self.typestore.register(get_types_from_msg(msgdef, msgtype))
@@ -511,7 +513,7 @@ class BagWriter:
 
     # ----------------------------------------------------------------- metadata
     def _metadata_info(self, splits: list) -> dict:
-        from rosbags.rosbag2.metadata import dump_qos_v9
+        from rosbags.rosbag2.metadata import dump_qos_v9  # lazy: rosbags costs 20-100 ms at import
         topics = [TopicInfo(topic, msgtype, dump_qos_v9([_to_qos(q) for q in qos]),
                             self.typestore.hash_rihs01(msgtype), self.counts[topic])
                   for topic, (msgtype, qos, _) in self.topics.items()]
