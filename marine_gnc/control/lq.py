@@ -520,6 +520,39 @@ def lq_finite_horizon(A, B, C, Q, R, T: float, *, Qf=None, E=None, x_d: Signal |
         not positive semi-definite, R not positive definite, T <= t0, ``w`` without E, a
         signal of the wrong size or not finite, or a failed integration.
     """
+    A, B, C, Q, R, Qf, t0, T = _tracking_problem(A, B, C, Q, R, Qf, t0, T)
+    n = B.shape[0]
+    E, xd, wf = _known_signals(E, x_d, w, n, t0, T)
+    grid = _output_grid(t0, T, t_eval, num, rtol, atol)
+    Qt = C.T @ Q @ C                                    # (13.36)
+    S = B @ np.linalg.solve(R, B.T)                     # B R^-1 B^T
+    yT = _terminal_conditions(C.T @ Qf @ C, xd, T, n)   # (13.41)-(13.43)
+    res, P, h1, h2 = _integrate_backwards(_riccati_rhs(A, S, Qt, E, xd, wf), T, t0, yT, n,
+                                          grid, method, rtol, atol)
+    K = np.linalg.solve(R, B.T @ P)
+    return LQFiniteHorizon(t=res.t[::-1].copy(), P=P, K=K, h1=h1, h2=h2, A=A, B=B, C=C, Q=Q,
+                           R=R, Qf=Qf, E=E, x_d=xd, w=wf, sol=res.sol, nfev=int(res.nfev))
+
+
+def _tracking_problem(A, B, C, Q, R, Qf, t0, T) -> tuple:
+    """The checked matrices and horizon of :func:`lq_finite_horizon`.
+
+    Parameters
+    ----------
+    A, B, C, Q, R, Qf, t0, T
+        As :func:`lq_finite_horizon` (``Qf`` None: zero).
+
+    Returns
+    -------
+    tuple
+        ``(A, B, C, Q, R, Qf, t0, T)``: arrays of the plant (13.24), the output (13.30) and
+        the weights of the index (13.31); the horizon as floats.
+
+    Raises
+    ------
+    ValueError
+        Shapes that do not fit, NaN/Inf, an asymmetric or indefinite weight, T <= t0.
+    """
     A, B = _system(A, B)
     n, m = B.shape
     C = finite_matrix('C', C, (None, n))
@@ -534,28 +567,105 @@ def lq_finite_horizon(A, B, C, Q, R, T: float, *, Qf=None, E=None, x_d: Signal |
     T = finite_number('T', T)
     if T <= t0:
         raise ValueError(f'the final time T = {T:g} must be after t0 = {t0:g}')
+    return A, B, C, Q, R, Qf, t0, T
+
+
+def _known_signals(E, x_d: Signal | None, w: Signal | None, n: int, t0: float,
+                   T: float) -> tuple[np.ndarray, Signal | None, Signal | None]:
+    """The disturbance matrix and the known signals x_d(t), w(t) of (13.24), (13.30).
+
+    Parameters
+    ----------
+    E : (n, q) array_like or None
+        Disturbance matrix (None: no disturbance, q = 0).
+    x_d, w : callable or None
+        Desired state and disturbance, checked at t0, the middle of the horizon and T.
+    n : int
+        States.
+    t0, T : float
+        The horizon.
+
+    Returns
+    -------
+    tuple
+        ``(E, x_d, w)``: E as an (n, q) array, the signals as callables t -> array (None
+        when not given).
+
+    Raises
+    ------
+    ValueError
+        ``w`` without E, a bad E, a signal of the wrong size or not finite.
+    """
     if w is not None and E is None:
         raise ValueError('a disturbance w needs its matrix E (x_dot = A x + B u + E w)')
     E = np.zeros((n, 0)) if E is None else finite_matrix('E', E, (n, None))
     q = E.shape[1]
     times = (t0, 0.5 * (t0 + T), T)
-    xd = _signal('x_d', x_d, n, times)
-    wf = _signal('w', w, q, times)
+    return E, _signal('x_d', x_d, n, times), _signal('w', w, q, times)
+
+
+def _output_grid(t0: float, T: float, t_eval, num: int, rtol: float,
+                 atol: float) -> np.ndarray:
+    """The grid of the arrays :func:`lq_finite_horizon` returns, after checking the
+    integrator's tolerances.
+
+    Parameters
+    ----------
+    t0, T : float
+        The horizon.
+    t_eval : array_like or None
+        Increasing grid in [t0, T] (None: ``num`` equally spaced points).
+    num : int
+        Points of the default grid (>= 2).
+    rtol, atol : float
+        Tolerances of the integration (> 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        The increasing grid.
+
+    Raises
+    ------
+    ValueError
+        A tolerance that is not positive, a bad ``num`` or ``t_eval``.
+    """
     for name, v in (('rtol', rtol), ('atol', atol)):
         if not (finite_number(name, v) > 0):
             raise ValueError(f'{name} must be positive, got {v}')
     if t_eval is None:
         if isinstance(num, bool) or not isinstance(num, (int, np.integer)) or num < 2:
             raise ValueError(f'num must be an integer >= 2, got {num!r}')
-        grid = np.linspace(t0, T, int(num))
-    else:
-        grid = finite_matrix('t_eval', np.asarray(t_eval, dtype=float).reshape(1, -1))[0]
-        if grid.size < 1 or np.any(np.diff(grid) <= 0) or grid[0] < t0 or grid[-1] > T:
-            raise ValueError(f't_eval must be increasing within [{t0:g}, {T:g}]')
+        return np.linspace(t0, T, int(num))
+    grid = finite_matrix('t_eval', np.asarray(t_eval, dtype=float).reshape(1, -1))[0]
+    if grid.size < 1 or np.any(np.diff(grid) <= 0) or grid[0] < t0 or grid[-1] > T:
+        raise ValueError(f't_eval must be increasing within [{t0:g}, {T:g}]')
+    return grid
 
-    Qt = C.T @ Q @ C                                    # (13.36)
-    Qft = C.T @ Qf @ C
-    S = B @ np.linalg.solve(R, B.T)                     # B R^-1 B^T
+
+def _riccati_rhs(A: np.ndarray, S: np.ndarray, Qt: np.ndarray, E: np.ndarray,
+                 xd: Signal | None, wf: Signal | None) -> Callable:
+    """The right-hand side of the backward equations (13.38)-(13.40).
+
+    Parameters
+    ----------
+    A : (n, n) numpy.ndarray
+        Plant matrix.
+    S : (n, n) numpy.ndarray
+        B R^-1 B^T.
+    Qt : (n, n) numpy.ndarray
+        Q~ = C^T Q C (13.36).
+    E : (n, q) numpy.ndarray
+        Disturbance matrix.
+    xd, wf : callable or None
+        The known desired state and disturbance.
+
+    Returns
+    -------
+    callable
+        ``rhs(t, y)`` of y = [vec P, h1, h2] for :func:`scipy.integrate.solve_ivp`.
+    """
+    n = A.shape[0]
     n2 = n * n
 
     def rhs(t, y):
@@ -571,9 +681,64 @@ def lq_finite_horizon(A, B, C, Q, R, T: float, *, Qf=None, E=None, x_d: Signal |
         if wf is not None:
             dh2 = dh2 - P @ (E @ wf(t))
         return np.concatenate((dP.ravel(), dh1, dh2))
+    return rhs
 
+
+def _terminal_conditions(Qft: np.ndarray, xd: Signal | None, T: float,
+                         n: int) -> np.ndarray:
+    """y(T) = [vec P(T), h1(T), h2(T)] of (13.41)-(13.43).
+
+    Parameters
+    ----------
+    Qft : (n, n) numpy.ndarray
+        Q~_f = C^T Q_f C.
+    xd : callable or None
+        The desired state (None: zero).
+    T : float
+        Final time.
+    n : int
+        States.
+
+    Returns
+    -------
+    numpy.ndarray
+        P(T) = Q~_f (13.41), h1(T) = -Q~_f x_d(T) (13.42), h2(T) = 0 (13.43), stacked.
+    """
     h1T = -Qft @ xd(T) if xd is not None else np.zeros(n)     # (13.42)
-    yT = np.concatenate((Qft.ravel(), h1T, np.zeros(n)))      # (13.41), (13.43)
+    return np.concatenate((Qft.ravel(), h1T, np.zeros(n)))    # (13.41), (13.43)
+
+
+def _integrate_backwards(rhs: Callable, T: float, t0: float, yT: np.ndarray, n: int,
+                         grid: np.ndarray, method: str, rtol: float, atol: float) -> tuple:
+    """Integrate (13.38)-(13.40) from T down to t0 with dense output.
+
+    Parameters
+    ----------
+    rhs : callable
+        :func:`_riccati_rhs`.
+    T, t0 : float
+        Start and end of the (decreasing) span.
+    yT : numpy.ndarray
+        :func:`_terminal_conditions`.
+    n : int
+        States.
+    grid : numpy.ndarray
+        Increasing output grid in [t0, T].
+    method, rtol, atol
+        As :func:`lq_finite_horizon`.
+
+    Returns
+    -------
+    tuple
+        ``(res, P, h1, h2)``: the :func:`scipy.integrate.solve_ivp` result and, on the grid
+        in increasing time, P (symmetrized, (N, n, n)), h1 and h2 ((N, n)).
+
+    Raises
+    ------
+    ValueError
+        The integrator refuses its arguments, fails, or returns NaN/Inf.
+    """
+    n2 = n * n
     try:
         res = scipy.integrate.solve_ivp(rhs, (T, t0), yT, method=method, t_eval=grid[::-1],
                                         dense_output=True, rtol=rtol, atol=atol)
@@ -586,7 +751,4 @@ def lq_finite_horizon(A, B, C, Q, R, T: float, *, Qf=None, E=None, x_d: Signal |
         raise ValueError('the Riccati solution is not finite')
     P = Y[:, :n2].reshape(-1, n, n)
     P = 0.5 * (P + np.transpose(P, (0, 2, 1)))
-    K = np.linalg.solve(R, B.T @ P)
-    return LQFiniteHorizon(t=res.t[::-1].copy(), P=P, K=K, h1=Y[:, n2:n2 + n],
-                           h2=Y[:, n2 + n:], A=A, B=B, C=C, Q=Q, R=R, Qf=Qf, E=E, x_d=xd,
-                           w=wf, sol=res.sol, nfev=int(res.nfev))
+    return res, P, Y[:, n2:n2 + n], Y[:, n2 + n:]
