@@ -59,18 +59,67 @@ def plot(result: Level1Result, path: Path, title: str = '', cases: Sequence[str]
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    t = result.table
     fig = plt.figure(figsize=(8.0, 9.4))
+    ax = _polar_axes(fig, result.table)
+    if cases is None:
+        cases = _default_cases(result)
+    _draw_cases(ax, result, cases)
+    for dd, vv, lab, st in extra:
+        ax.plot(np.radians(np.asarray(dd, float)), np.asarray(vv, float), label=lab,
+                **({'marker': 's', 'ls': 'none', 'ms': 7, 'zorder': 8} | dict(st)))
+    _label_rings(ax, result.table, _curve_points(result, cases, extra))
+    _finish(fig, ax, result, title, subtitle)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _polar_axes(fig, table):
+    """The polar axes of :func:`plot`: north up, clockwise, a ring per Beaufort number.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    table : marine_gnc.capability.level1.BeaufortTable
+
+    Returns
+    -------
+    matplotlib.projections.polar.PolarAxes
+    """
     ax = fig.add_subplot(111, projection='polar')
     ax.set_theta_zero_location('N')
     ax.set_theta_direction(-1)
-    top = t.max_wind_speed
-    rings = [float(w) for n, w in zip(t.number, t.wind_speed) if n >= 1]
+    rings = [float(w) for n, w in zip(table.number, table.wind_speed) if n >= 1]
     ax.set_rgrids(rings, labels=[''] * len(rings))
     ax.grid(True, color='0.8', lw=0.6, ls=':')
-    if cases is None:
-        groups = [c for c in result.failure_cases if result.kinds[c] == 'group']
-        cases = [c for c in result.cases if c == INTACT] + (groups or result.failure_cases)
+    return ax
+
+
+def _default_cases(result: Level1Result) -> list[str]:
+    """The cases :func:`plot` draws by default.
+
+    Parameters
+    ----------
+    result : Level1Result
+
+    Returns
+    -------
+    list of str
+        Intact and the redundancy groups, or every failure case when there are no groups.
+    """
+    groups = [c for c in result.failure_cases if result.kinds[c] == 'group']
+    return [c for c in result.cases if c == INTACT] + (groups or result.failure_cases)
+
+
+def _draw_cases(ax, result: Level1Result, cases: Sequence[str]) -> None:
+    """One closed curve per case (intact black and bold), labelled with its DP numbers and
+    worst direction; the intact directions that hold the table top marked.
+
+    Parameters
+    ----------
+    ax : matplotlib.projections.polar.PolarAxes
+    result : Level1Result
+    cases : sequence of str
+    """
     colors = iter(['tab:red', 'tab:blue', 'tab:orange', 'tab:green', 'tab:purple',
                    'tab:brown', 'tab:pink', 'tab:olive', 'tab:cyan'])
     worst = result.worst_single_failure()
@@ -91,10 +140,25 @@ def plot(result: Level1Result, path: Path, title: str = '', cases: Sequence[str]
         if c == INTACT and np.any(cap):
             ax.plot(np.radians(d[cap]), v[cap], 'o', mfc='none', mec='k', ms=6, zorder=7,
                     label='intact: holds Beaufort 11, the table top (not searched above)')
-    for dd, vv, lab, st in extra:
-        ax.plot(np.radians(np.asarray(dd, float)), np.asarray(vv, float), label=lab,
-                **({'marker': 's', 'ls': 'none', 'ms': 7, 'zorder': 8} | dict(st)))
-    # radial scale: Beaufort number and wind speed on each ring, where no curve runs
+
+
+def _curve_points(result: Level1Result, cases: Sequence[str],
+                  extra: Sequence[tuple]) -> np.ndarray:
+    """Points (x to starboard, y ahead, in m/s) along the drawn curves and of the extra
+    curves, for placing the ring labels where no curve runs.
+
+    Parameters
+    ----------
+    result : Level1Result
+    cases : sequence of str
+    extra : sequence of (directions_deg, wind_speed, label, style dict)
+
+    Returns
+    -------
+    (N, 2) numpy.ndarray
+        Eight points per segment of each case's closed curve, then the extra points.
+    """
+    d = result.directions_deg
     pts = []
     for c in cases:
         dd, vv = _closed(d, result.wind_speed[c])
@@ -105,9 +169,23 @@ def plot(result: Level1Result, path: Path, title: str = '', cases: Sequence[str]
     for dd, vv, _, _ in extra:
         pts += [(r * math.sin(math.radians(a)), r * math.cos(math.radians(a)))
                 for a, r in zip(dd, vv)]
-    pts = np.array(pts) if pts else np.zeros((0, 2))
+    return np.array(pts) if pts else np.zeros((0, 2))
+
+
+def _label_rings(ax, table, pts: np.ndarray) -> None:
+    """The radial scale: Beaufort number and wind speed on each ring from Beaufort 2, in the
+    lower half at the angle farthest from the curves (the outer rings off the angle labels).
+
+    Parameters
+    ----------
+    ax : matplotlib.projections.polar.PolarAxes
+    table : marine_gnc.capability.level1.BeaufortTable
+    pts : (N, 2) numpy.ndarray
+        :func:`_curve_points`.
+    """
+    top = table.max_wind_speed
     cand = np.radians(np.arange(95.0, 265.0, 5.0))      # the lower half, away from the title
-    for n, w in zip(t.number, t.wind_speed):
+    for n, w in zip(table.number, table.wind_speed):
         if n < 2:
             continue
         w = float(w)
@@ -126,7 +204,20 @@ def plot(result: Level1Result, path: Path, title: str = '', cases: Sequence[str]
                 va='center', zorder=9,
                 bbox={'boxstyle': 'round,pad=0.12', 'fc': 'white', 'ec': 'none',
                       'alpha': 0.85})
-    ax.set_ylim(0, top * 1.04)
+
+
+def _finish(fig, ax, result: Level1Result, title: str, subtitle: str | None) -> None:
+    """Radial limit, angle labels, the two title lines, the legend below and the margins.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    ax : matplotlib.projections.polar.PolarAxes
+    result : Level1Result
+    title, subtitle
+        As :func:`plot`.
+    """
+    ax.set_ylim(0, result.table.max_wind_speed * 1.04)
     ax.set_xticks(np.radians(np.arange(0, 360, 30)))
     ax.set_xticklabels(['0° bow'] + [f'{a}°' for a in range(30, 180, 30)] + ['180° stern']
                        + [f'{a}°' for a in range(210, 360, 30)])
@@ -139,8 +230,6 @@ def plot(result: Level1Result, path: Path, title: str = '', cases: Sequence[str]
               title='limiting mean wind speed (10 m, 1 h); wind, waves and current from the '
                     'direction, clockwise from the bow', title_fontsize=7.5)
     fig.subplots_adjust(left=0.07, right=0.93, top=0.89, bottom=0.24)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 # --------------------------------------------------------------------------- report
