@@ -240,9 +240,6 @@ def simulate(direction_deg: float, wind_speed: float, settings: Level3Settings,
     """
     import shutil
     import tempfile
-    from marine_gnc.core.kinematics import ssa
-    from marine_gnc.runs.dp_stack import scenario_stack
-    from marine_gnc.runs.scenario import load_scenario
 
     t0 = time.perf_counter()
     if seed is None:
@@ -253,63 +250,129 @@ def simulate(direction_deg: float, wind_speed: float, settings: Level3Settings,
     tmp = tempfile.mkdtemp(prefix='capability_l3_')
     try:
         table = load_beaufort() if table is None else table
-        sc = load_scenario(settings.scenario)
-        sc.timeline = []
-        vessel = settings.vessel or sc.vessel
-        ov = {n: dict(p) for n, p in (settings.overrides or {}).items()}
-        sim = ov.setdefault('simulator', {})
-        sim.setdefault('gnss_dropout_windows', [0.0, 0.0])
-        sim['seed'] = int(seed)
-        sim.update(environment_overrides(direction_deg, wind_speed, table))
-        beta, coef = static_terms(vessel, direction_deg, wind_speed, table)
-        sim['wave_drift_coefficient'] = coef
-        if settings.drift_group_factor > 0:
-            sim['wave_drift_group_time'] = settings.drift_group_factor * \
-                table.weather(wind_speed).tp
-        sc.vessel = scaled_vessel_file(vessel, beta if settings.losses else {}, tmp)
-        if settings.failed and settings.failure_at is None:
-            sim['failed_actuators'] = list(settings.failed)
-            ov.setdefault('allocation', {})['failed_actuators'] = list(settings.failed)
-        stack = scenario_stack(sc, ov)
-        stack.record = False
-        x0 = np.asarray(stack.plant.values.get('initial_state', [0.0] * 6), dtype=float)
-        eta_sp = x0[:3].copy()
-        stack.send_setpoint(eta_sp, 0.0)
-        if settings.failure_at is not None and settings.failed:
-            t_fail = float(settings.failure_at)
-
-            fired: list = []
-
-            def trip(st, t):
-                if t >= t_fail and not fired:
-                    fired.append(t)
-                    st.set_parameters('simulator', {'failed_actuators': list(settings.failed)})
-                    st.set_parameters('allocation',
-                                      {'failed_actuators': list(settings.failed)})
-            stack.hooks.append(trip)
-        stack.run(settings.settle)
-        t_end = settings.settle + settings.window
-        n_end = int(round(t_end / stack.plant.period))
-        max_pos = 0.0
-        max_psi = 0.0
-        lim_psi = math.radians(settings.max_heading_deg)
-        held = True
-        while int(round(stack.plant.t / stack.plant.period)) < n_end:
-            out = stack.period()
-            e = out.eta
-            max_pos = max(max_pos, math.hypot(e[0] - eta_sp[0], e[1] - eta_sp[1]))
-            max_psi = max(max_psi, abs(ssa(float(e[2]) - float(eta_sp[2]))))
-            if max_pos >= settings.max_position or max_psi >= lim_psi:
-                held = False
-                break
-        row.update(held=held, max_position=max_pos, max_heading_deg=math.degrees(max_psi),
-                   t_end=float(stack.plant.t))
+        stack, eta_sp = _stack_in_weather(direction_deg, wind_speed, settings, table, seed,
+                                          tmp)
+        row.update(_excursions(stack, eta_sp, settings))
     except Exception as exc:  # noqa: BLE001 - recorded; the search counts it as not held
         row['error'] = f'{type(exc).__name__}: {exc}'
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     row['wall_s'] = time.perf_counter() - t0
     return row
+
+
+def _stack_in_weather(direction_deg: float, wind_speed: float, settings: Level3Settings,
+                      table: BeaufortTable, seed: int, folder: str) -> tuple:
+    """The DP stack of one simulation, its setpoint sent: the scenario with the timeline
+    emptied, the GNSS dropout off, the weather, losses, drift and failures of the settings.
+
+    Parameters
+    ----------
+    direction_deg, wind_speed : float
+        The weather (deg from, relative to the bow; m/s).
+    settings : Level3Settings
+    table : BeaufortTable
+    seed : int
+        The simulator seed.
+    folder : str
+        Where the vessel file with the losses is written.
+
+    Returns
+    -------
+    tuple
+        ``(stack, eta_sp)``: the :class:`marine_gnc.runs.dp_stack.DPStack` and the setpoint
+        (the initial pose).
+    """
+    from marine_gnc.runs.dp_stack import scenario_stack
+    from marine_gnc.runs.scenario import load_scenario
+    sc = load_scenario(settings.scenario)
+    sc.timeline = []
+    vessel = settings.vessel or sc.vessel
+    ov = {n: dict(p) for n, p in (settings.overrides or {}).items()}
+    sim = ov.setdefault('simulator', {})
+    sim.setdefault('gnss_dropout_windows', [0.0, 0.0])
+    sim['seed'] = int(seed)
+    sim.update(environment_overrides(direction_deg, wind_speed, table))
+    beta, coef = static_terms(vessel, direction_deg, wind_speed, table)
+    sim['wave_drift_coefficient'] = coef
+    if settings.drift_group_factor > 0:
+        sim['wave_drift_group_time'] = settings.drift_group_factor * \
+            table.weather(wind_speed).tp
+    sc.vessel = scaled_vessel_file(vessel, beta if settings.losses else {}, folder)
+    if settings.failed and settings.failure_at is None:
+        sim['failed_actuators'] = list(settings.failed)
+        ov.setdefault('allocation', {})['failed_actuators'] = list(settings.failed)
+    stack = scenario_stack(sc, ov)
+    stack.record = False
+    x0 = np.asarray(stack.plant.values.get('initial_state', [0.0] * 6), dtype=float)
+    eta_sp = x0[:3].copy()
+    stack.send_setpoint(eta_sp, 0.0)
+    if settings.failure_at is not None and settings.failed:
+        stack.hooks.append(_failure_trip(settings))
+    return stack, eta_sp
+
+
+def _failure_trip(settings: Level3Settings):
+    """A stack hook failing the case's actuators in the plant and the allocation at once,
+    the first period at or after ``settings.failure_at``.
+
+    Parameters
+    ----------
+    settings : Level3Settings
+        ``failed`` and ``failure_at`` are read.
+
+    Returns
+    -------
+    callable
+        ``trip(stack, t)``, for ``DPStack.hooks``.
+    """
+    t_fail = float(settings.failure_at)
+
+    fired: list = []
+
+    def trip(st, t):
+        if t >= t_fail and not fired:
+            fired.append(t)
+            st.set_parameters('simulator', {'failed_actuators': list(settings.failed)})
+            st.set_parameters('allocation',
+                              {'failed_actuators': list(settings.failed)})
+    return trip
+
+
+def _excursions(stack, eta_sp: np.ndarray, settings: Level3Settings) -> dict:
+    """Run ``settle``, then the window until its end or the first violation of the limits.
+
+    Parameters
+    ----------
+    stack : marine_gnc.runs.dp_stack.DPStack
+    eta_sp : numpy.ndarray
+        The setpoint (north, east, heading).
+    settings : Level3Settings
+
+    Returns
+    -------
+    dict
+        held, max_position (m), max_heading_deg (deg) over the part of the window run,
+        t_end (s).
+    """
+    from marine_gnc.core.kinematics import ssa
+    stack.run(settings.settle)
+    t_end = settings.settle + settings.window
+    n_end = int(round(t_end / stack.plant.period))
+    max_pos = 0.0
+    max_psi = 0.0
+    lim_psi = math.radians(settings.max_heading_deg)
+    held = True
+    while int(round(stack.plant.t / stack.plant.period)) < n_end:
+        out = stack.period()
+        e = out.eta
+        max_pos = max(max_pos, math.hypot(e[0] - eta_sp[0], e[1] - eta_sp[1]))
+        max_psi = max(max_psi, abs(ssa(float(e[2]) - float(eta_sp[2]))))
+        if max_pos >= settings.max_position or max_psi >= lim_psi:
+            held = False
+            break
+    return dict(held=held, max_position=max_pos, max_heading_deg=math.degrees(max_psi),
+                t_end=float(stack.plant.t))
 
 
 def combine(rows: Sequence[dict], settings: Level3Settings) -> dict:
@@ -495,51 +558,16 @@ def run_level3(directions_deg: Sequence[float] = (0.0, 90.0, 180.0, 270.0),
         Bad directions, settings, worker count or scheduler, or a cluster without this
         marine_gnc (:class:`marine_gnc.runs.cluster.ClusterError`, one line).
     """
-    from dask.distributed import as_completed
     from marine_gnc.runs.cluster import connect
 
-    st = (settings or Level3Settings()).check()
-    table = load_beaufort() if table is None else table
-    d = np.asarray(list(directions_deg), dtype=float)
-    if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d)):
-        raise ValueError('directions_deg must be a non-empty list of finite numbers')
-    if scheduler is None and (not isinstance(workers, int) or workers < 1):
-        raise ValueError(f'workers must be a positive integer, got {workers!r}')
+    st, table, d = _checked_run(directions_deg, settings, table, workers, scheduler)
     t0 = time.perf_counter()
     conn = connect(scheduler, workers, dashboard=dashboard)    # checked: ClusterError
-    client = conn.client
     if conn.dashboard:
         print(f'[capability_l3] dashboard: {conn.dashboard}', flush=True)
     searches = [_Search(float(x), table.max_wind_speed, st.tolerance) for x in d]
     try:
-        table_f = client.scatter(table, broadcast=True)
-        seeds = [st.seed] if st.seed is not None else list(st.seeds)
-        owner = {}
-        pending: dict[int, list] = {}
-        ac = as_completed()
-
-        def submit(k: int, v: float) -> None:
-            pending[k] = []
-            for sd in seeds:
-                f = client.submit(simulate, searches[k].direction, v, st, table_f, sd,
-                                  pure=False)
-                owner[f.key] = k
-                ac.add(f)
-        for k, s in enumerate(searches):
-            s.t_start = time.perf_counter()
-            submit(k, s.first())
-        for f in ac:
-            k = owner.pop(f.key)
-            row = f.result()
-            if progress is not None:
-                progress(row)
-            pending[k].append(row)
-            if len(pending[k]) < len(seeds):
-                continue
-            rows = sorted(pending.pop(k), key=lambda r: seeds.index(r['seed']))
-            nxt = searches[k].update(combine(rows, st))
-            if nxt is not None:
-                submit(k, nxt)
+        _bisect_on_cluster(conn.client, searches, st, table, progress)
     finally:
         conn.close()
     return Level3Result(
@@ -547,6 +575,79 @@ def run_level3(directions_deg: Sequence[float] = (0.0, 90.0, 180.0, 270.0),
         np.array([len(s.runs) for s in searches]),
         np.array([s.t_end - s.t_start for s in searches]), [s.runs for s in searches],
         table, st, time.perf_counter() - t0, None if scheduler else workers)
+
+
+def _checked_run(directions_deg: Sequence[float], settings: Level3Settings | None,
+                 table: BeaufortTable | None, workers: int,
+                 scheduler: str | None) -> tuple:
+    """The checked settings, table and directions of :func:`run_level3`.
+
+    Returns
+    -------
+    tuple
+        ``(settings, table, directions)``: defaults filled in, the directions as a float
+        array.
+
+    Raises
+    ------
+    ValueError
+        Bad settings, directions or worker count.
+    """
+    st = (settings or Level3Settings()).check()
+    table = load_beaufort() if table is None else table
+    d = np.asarray(list(directions_deg), dtype=float)
+    if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d)):
+        raise ValueError('directions_deg must be a non-empty list of finite numbers')
+    if scheduler is None and (not isinstance(workers, int) or workers < 1):
+        raise ValueError(f'workers must be a positive integer, got {workers!r}')
+    return st, table, d
+
+
+def _bisect_on_cluster(client, searches: list[_Search], st: Level3Settings,
+                       table: BeaufortTable, progress) -> None:
+    """Run the searches to their end on ``client``: every direction's first step at once,
+    each further step of a direction when all the seeds of its last one are in.
+
+    Parameters
+    ----------
+    client : dask.distributed.Client
+    searches : list of _Search
+        One per direction; updated in place.
+    st : Level3Settings
+    table : BeaufortTable
+        Scattered to the workers once.
+    progress : callable or None
+        Called with each finished simulation row.
+    """
+    from dask.distributed import as_completed
+    table_f = client.scatter(table, broadcast=True)
+    seeds = [st.seed] if st.seed is not None else list(st.seeds)
+    owner = {}
+    pending: dict[int, list] = {}
+    ac = as_completed()
+
+    def submit(k: int, v: float) -> None:
+        pending[k] = []
+        for sd in seeds:
+            f = client.submit(simulate, searches[k].direction, v, st, table_f, sd,
+                              pure=False)
+            owner[f.key] = k
+            ac.add(f)
+    for k, s in enumerate(searches):
+        s.t_start = time.perf_counter()
+        submit(k, s.first())
+    for f in ac:
+        k = owner.pop(f.key)
+        row = f.result()
+        if progress is not None:
+            progress(row)
+        pending[k].append(row)
+        if len(pending[k]) < len(seeds):
+            continue
+        rows = sorted(pending.pop(k), key=lambda r: seeds.index(r['seed']))
+        nxt = searches[k].update(combine(rows, st))
+        if nxt is not None:
+            submit(k, nxt)
 
 
 def static_limits(directions_deg: Sequence[float], vessel: str = DEFAULT_VESSEL,
