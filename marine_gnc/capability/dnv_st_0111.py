@@ -209,6 +209,31 @@ def load_dp_vessel(name: str = 'psv_mmc887', level: int = 1) -> DPVessel:
     path = resolve('vessels', name)
     raw = load_yaml(path)
     root = Section(raw, path)
+    _check_dp_vessel(root, raw, path, level)
+    dp = root.sub('dp')
+    main = _main_particulars(dp, level)
+    thr = [_dp_thruster(s, level) for s in root.items('thrusters')]
+    if not thr:
+        raise root.error('thrusters', 'no thrusters')
+    groups = _redundancy_groups(dp.sub('groups'), thr)
+    return DPVessel(root.string('name', path.stem), main, tuple(thr), groups,
+                    root.string('description', ''), str(path))
+
+
+def _check_dp_vessel(root: Section, raw: dict, path, level: int) -> None:
+    """ConfigError unless the vessel file has DP thrusters and a ``dp`` mapping.
+
+    Parameters
+    ----------
+    root : Section
+        The whole file.
+    raw : dict
+        Its YAML.
+    path : pathlib.Path
+        The file.
+    level : int
+        The DP capability level asking (named in the message).
+    """
     what = raw.get('description') if isinstance(raw.get('description'), str) else path.stem
     thr_raw = raw.get('thrusters')
     if not (isinstance(thr_raw, list) and any(isinstance(t, dict) and t.get('type') in KINDS
@@ -220,12 +245,27 @@ def load_dp_vessel(name: str = 'psv_mmc887', level: int = 1) -> DPVessel:
         raise root.error('dp', f'missing: the main particulars ({", ".join(DP_MAIN_KEYS)}) and '
                                f'redundancy groups DP capability Level {level} needs '
                                '(DNV-ST-0111 [3.5]-[3.7], Table A-2)')
-    dp = root.sub('dp')
+
+
+def _main_particulars(dp: Section, level: int) -> MainParticulars:
+    """The main particulars of the ``dp`` mapping ([3.5]-[3.7], Table A-2).
+
+    Parameters
+    ----------
+    dp : Section
+        The ``dp`` mapping of the vessel file.
+    level : int
+        The DP capability level asking (named in the message of a missing key).
+
+    Returns
+    -------
+    MainParticulars
+    """
     for k, what in DP_MAIN_KEYS.items():
         if not dp.has(k):
             raise dp.error(k, f'missing: {what}, needed by DP capability Level {level} '
                               '(DNV-ST-0111 [3.5]-[3.7])')
-    main = MainParticulars(
+    return MainParticulars(
         lpp=dp.number('Lpp', positive=True), breadth=dp.number('B', positive=True),
         draught=dp.number('T', positive=True), los=dp.number('Los', positive=True),
         x_los=dp.number('x_Los'), bow_angle=math.radians(dp.number('bow_angle_deg',
@@ -235,32 +275,63 @@ def load_dp_vessel(name: str = 'psv_mmc887', level: int = 1) -> DPVessel:
         al_wind=dp.number('A_L_wind', positive=True), xl_wind=dp.number('x_L_wind'),
         al_current=dp.number('A_L_current', positive=True),
         xl_current=dp.number('x_L_current'))
-    thr = []
-    for s in root.items('thrusters'):
-        tname = s.string('name')
-        if not s.has('dnv'):
-            raise s.error('dnv', f'missing: DNV-ST-0111 data of thruster "{tname}" (power_kw, '
-                                 f'diameter, z, group), needed by Level {level} ([3.9])')
-        d = s.sub('dnv')
-        kind = s.string('type', choices=KINDS)
-        zones = []
-        for i, z in enumerate(d.raw('forbidden_deg', []) or []):
-            if not (isinstance(z, list) and len(z) == 2
-                    and all(isinstance(a, (int, float)) for a in z)):
-                raise d.error(f'forbidden_deg[{i}]', 'expected [from_deg, to_deg]')
-            zones.append((float(z[0]), float(z[1])))
-        thr.append(DPThruster(
-            name=tname, kind=kind, x=s.number('x'), y=s.number('y'),
-            z=d.number('z', nonneg=True), power_kw=d.number('power_kw', positive=True),
-            diameter=d.number('diameter', positive=True), ducted=d.boolean('ducted', False),
-            pitch=d.string('pitch', 'FPP', choices=('FPP', 'CPP')),
-            inlet=d.string('inlet', 'other', choices=tuple(ETA2_TUNNEL)),
-            group=d.string('group'), forbidden=tuple(zones),
-            max_thrust=(d.number('nominal_thrust', positive=True)
-                        if d.has('nominal_thrust') else None)))
-    if not thr:
-        raise root.error('thrusters', 'no thrusters')
-    gsec = dp.sub('groups')
+
+
+def _dp_thruster(s: Section, level: int) -> DPThruster:
+    """One thruster of the vessel file with its ``dnv`` data ([3.9]).
+
+    Parameters
+    ----------
+    s : Section
+        The thruster's mapping.
+    level : int
+        The DP capability level asking (named in the message of missing ``dnv`` data).
+
+    Returns
+    -------
+    DPThruster
+    """
+    tname = s.string('name')
+    if not s.has('dnv'):
+        raise s.error('dnv', f'missing: DNV-ST-0111 data of thruster "{tname}" (power_kw, '
+                             f'diameter, z, group), needed by Level {level} ([3.9])')
+    d = s.sub('dnv')
+    kind = s.string('type', choices=KINDS)
+    zones = []
+    for i, z in enumerate(d.raw('forbidden_deg', []) or []):
+        if not (isinstance(z, list) and len(z) == 2
+                and all(isinstance(a, (int, float)) for a in z)):
+            raise d.error(f'forbidden_deg[{i}]', 'expected [from_deg, to_deg]')
+        zones.append((float(z[0]), float(z[1])))
+    return DPThruster(
+        name=tname, kind=kind, x=s.number('x'), y=s.number('y'),
+        z=d.number('z', nonneg=True), power_kw=d.number('power_kw', positive=True),
+        diameter=d.number('diameter', positive=True), ducted=d.boolean('ducted', False),
+        pitch=d.string('pitch', 'FPP', choices=('FPP', 'CPP')),
+        inlet=d.string('inlet', 'other', choices=tuple(ETA2_TUNNEL)),
+        group=d.string('group'), forbidden=tuple(zones),
+        max_thrust=(d.number('nominal_thrust', positive=True)
+                    if d.has('nominal_thrust') else None))
+
+
+def _redundancy_groups(gsec: Section, thr: list[DPThruster]) -> tuple:
+    """The redundancy groups of ``dp.groups``, one per group the thrusters name (sorted).
+
+    Parameters
+    ----------
+    gsec : Section
+        The ``dp.groups`` mapping.
+    thr : list of DPThruster
+
+    Returns
+    -------
+    tuple of RedundancyGroup
+
+    Raises
+    ------
+    ConfigError
+        A group of a thruster missing, or a group no thruster is in.
+    """
     groups = []
     known = {t.group for t in thr}
     for g in sorted(known):
@@ -273,8 +344,7 @@ def load_dp_vessel(name: str = 'psv_mmc887', level: int = 1) -> DPVessel:
     for g in gsec.data:
         if g not in known:
             raise gsec.error(str(g), 'no thruster is in this group')
-    return DPVessel(root.string('name', path.stem), main, tuple(thr), tuple(groups),
-                    root.string('description', ''), str(path))
+    return tuple(groups)
 
 
 # --------------------------------------------------------------------------- loads
