@@ -243,6 +243,58 @@ def _quiet(level: str, text: str) -> None:
     pass
 
 
+def _autopilot_design(craft_or_vessel: Any, values: dict) -> AutopilotDesign:
+    """The design of :class:`AutopilotLoop` (its control model identified once).
+
+    Parameters
+    ----------
+    craft_or_vessel : str, Craft or AutopilotDesign
+        As :class:`AutopilotLoop`; a design is returned as it is.
+    values : dict
+        The parameter values; a craft file name is set as ``vessel`` unless given (changed in
+        place), ``design_speed`` (default the service speed) and ``vessel`` (default the
+        craft's name) are read.
+
+    Returns
+    -------
+    AutopilotDesign
+
+    Raises
+    ------
+    ConfigError
+        A craft file that is not a craft (``vessel``).
+    """
+    if isinstance(craft_or_vessel, AutopilotDesign):
+        return craft_or_vessel
+    if isinstance(craft_or_vessel, str):
+        values.setdefault('vessel', craft_or_vessel)
+        craft = load_autopilot_craft(craft_or_vessel)
+    else:
+        craft = craft_or_vessel
+    return AutopilotDesign(craft, values.get('design_speed', service_speed(craft)),
+                           values.get('vessel', craft.name))
+
+
+def _autopilot_values(design: AutopilotDesign, values: dict) -> dict:
+    """Every parameter of the autopilot of ``design``: the defaults of :func:`specs`
+    updated with ``values``, ``vessel`` and ``design_speed`` those of the design.
+
+    Raises
+    ------
+    ConfigError
+        A value out of its range (naming the parameter).
+    """
+    all_specs = specs(design)
+    v = defaults(all_specs)
+    v['vessel'] = design.vessel_name
+    v.update(values)
+    v['design_speed'] = design.design_speed
+    reason = check_values(all_specs, v)
+    if reason:
+        raise ConfigError('<parameters>', *reason.split(': ', 1))
+    return v
+
+
 # --------------------------------------------------------------------------- loop
 class AutopilotLoop(Loop):
     """Heading (13.210 reference, a law of ``HEADING_LAWS``), speed (:class:`SpeedPI`) and
@@ -276,54 +328,58 @@ class AutopilotLoop(Loop):
         super().__init__()
         self.log: Callable[[str, str], None] = log or _quiet
         values = dict(values)
-        if isinstance(craft_or_vessel, AutopilotDesign):
-            design = craft_or_vessel
-        else:
-            if isinstance(craft_or_vessel, str):
-                values.setdefault('vessel', craft_or_vessel)
-                craft = load_autopilot_craft(craft_or_vessel)
-            else:
-                craft = craft_or_vessel
-            design = AutopilotDesign(craft, values.get('design_speed', service_speed(craft)),
-                                     values.get('vessel', craft.name))
-        self.design = design
-        all_specs = specs(design)
-        v = defaults(all_specs)
-        v['vessel'] = design.vessel_name
-        v.update(values)
-        v['design_speed'] = design.design_speed
-        reason = check_values(all_specs, v)
-        if reason:
-            raise ConfigError('<parameters>', *reason.split(': ', 1))
-        self.values = v
+        design = self.design = _autopilot_design(craft_or_vessel, values)
+        v = self.values = _autopilot_values(design, values)
         craft = self.craft = design.craft
         self.vessel_name = design.vessel_name
         self.design_speed = design.design_speed
         self.i_rud, self.i_shaft = design.i_rud, design.i_shaft
         self.i_thrust, self.i_plane = design.i_thrust, design.i_plane
         self.rudder_name = design.rudder_name
+        self._design_laws(v)
+        n_trim = 0.0
+        if self.i_shaft is not None and hasattr(craft, 'trim_shaft_speed'):
+            n_trim = float(craft.trim_shaft_speed(self.design_speed))
+        self.n_trim = n_trim
+        self.speed = self._speed_ctrl()
+        self._initial_state()
+        model = '' if self.model is None else (
+            f'K = {self.model.K:.4g} 1/s, T = {self.model.T:.4g} s, '
+            f'n3 = {self.model.n3:.4g} s^2; ')
+        self.log('info', f'{self.vessel_name}: {model}law {self.law.name} '
+                 f'{describe_text(self.law.describe())}')
+
+    def _design_laws(self, v: dict) -> None:
+        """The depth law of a craft with stern planes ((13.613)-(13.621)), the heading law
+        and the reference model (13.210), from the checked parameter values ``v``.
+
+        Raises
+        ------
+        ConfigError
+            A failing depth design (``depth.poles``), heading law or reference model
+            (``law``).
+        """
         # depth mode (13.613)-(13.621): a craft with stern planes and a pitch-depth model
         self.depth_ctrl = None
         if self.i_plane is not None:
             try:
-                self.depth_ctrl = DEPTH_LAWS[DEPTH_LAW].from_params(design, v)
+                self.depth_ctrl = DEPTH_LAWS[DEPTH_LAW].from_params(self.design, v)
             except ValueError as exc:
                 raise ConfigError('<parameters>', 'depth.poles',
                                   f'depth design failed: {exc}') from exc
-            self.plane_rate = craft.actuators[self.i_plane].rate_max
+            self.plane_rate = self.craft.actuators[self.i_plane].rate_max
         try:
             self.law = self._build({k: v[k] for k in LAW_KEYS})
             self.model = getattr(self.law, 'model', None)
             self.ref = AutopilotReference.from_params({k: v[k] for k in REF_KEYS})
         except ValueError as exc:
             raise ConfigError('<parameters>', 'law', str(exc)) from exc
-        n_trim = 0.0
-        if self.i_shaft is not None and hasattr(craft, 'trim_shaft_speed'):
-            n_trim = float(craft.trim_shaft_speed(self.design_speed))
-        self.n_trim = n_trim
-        self.speed = self._speed_ctrl()
 
-        self.enabled = bool(v['enabled'])
+    def _initial_state(self) -> None:
+        """The state before any input: no setpoint, no measurement, the rudder and planes
+        amidships, the shaft at the trim speed (the thrust at the trim thrust) of the design
+        speed, enabled as the ``enabled`` parameter says."""
+        self.enabled = bool(self.values['enabled'])
         self.heading_sp: float | None = None
         self.speed_sp: float | None = None
         self.psi = None
@@ -340,20 +396,15 @@ class AutopilotLoop(Loop):
         self.started = False
         self.stale = False
         self.delta = 0.0
-        self.n_cmd = n_trim
+        self.n_cmd = self.n_trim
         self.thrust = 0.0
-        if self.i_thrust is not None and hasattr(craft, 'trim_thrust'):
-            self.thrust = float(craft.trim_thrust(self.design_speed))
+        if self.i_thrust is not None and hasattr(self.craft, 'trim_thrust'):
+            self.thrust = float(self.craft.trim_thrust(self.design_speed))
         self.psi_d = None
         self.last_error = ''
         self._candidate = None
         self._setpoint_log = {t: SetpointLog()
                               for t in (AUTOPILOT_HEADING, AUTOPILOT_SPEED, AUTOPILOT_DEPTH)}
-        model = '' if self.model is None else (
-            f'K = {self.model.K:.4g} 1/s, T = {self.model.T:.4g} s, '
-            f'n3 = {self.model.n3:.4g} s^2; ')
-        self.log('info', f'{self.vessel_name}: {model}law {self.law.name} '
-                 f'{describe_text(self.law.describe())}')
 
     # ------------------------------------------------------------------ design
     def _build(self, v: dict, name: str | None = None):
