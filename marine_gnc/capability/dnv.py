@@ -24,6 +24,7 @@ come from the rows only.
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 from typing import Sequence
 
@@ -32,7 +33,8 @@ import numpy as np
 from marine_gnc.capability import dnv_st_0111 as dnv
 from marine_gnc.capability.level1 import (BeaufortTable, directions, INTACT, Level1Result, Weather,
                                           environmental_loads, load_beaufort)
-from marine_gnc.core.config import Section, load_yaml
+from marine_gnc.core.config import Section, load_yaml, resolve
+from marine_gnc.models.vessel import load_vessel
 
 LEVELS = (1, 2)
 
@@ -307,9 +309,6 @@ def model_for_level2(name: str):
     linear damping D is identified for the low-frequency motion about the setpoint; as a
     current load it gives 3.7 times the standard's beam load at 0.75 m/s (issue 27).
     """
-    from dataclasses import replace
-    from marine_gnc.core.config import resolve
-    from marine_gnc.models.vessel import load_vessel
     model = load_vessel(name)
     model = replace(model, D_lin=np.zeros((3, 3)))
     path = resolve('vessels', name)

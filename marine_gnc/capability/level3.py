@@ -50,13 +50,19 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 import math
 from pathlib import Path
+import shutil
+import tempfile
 import time
 from typing import Sequence
 
 import numpy as np
+import yaml
 
-from marine_gnc.capability.level1 import BeaufortTable, INTACT, load_beaufort
-from marine_gnc.core.config import load_yaml
+from marine_gnc.capability import report as rep
+from marine_gnc.capability.level1 import BeaufortTable, INTACT, Level1Result, load_beaufort
+from marine_gnc.core.config import load_yaml, resolve
+from marine_gnc.core.kinematics import ssa
+from marine_gnc.runs.cluster import connect
 
 #: Defaults of the criterion and the search (stated in doc/capability.md).
 DEFAULT_SETTLE = 300.0
@@ -204,8 +210,6 @@ def static_terms(vessel: str, direction_deg: float, wind_speed: float,
 def scaled_vessel_file(vessel: str, beta: dict, folder: str) -> str:
     """A copy of the vessel YAML with each thruster's max thrust and rate limit times its
     beta_T (the losses of [3.9] in the plant and the allocation); returns its path."""
-    import yaml
-    from marine_gnc.core.config import resolve
     raw = load_yaml(resolve('vessels', vessel))
     for t in raw.get('thrusters', []):
         k = float(beta.get(t.get('name'), 1.0))
@@ -238,9 +242,6 @@ def simulate(direction_deg: float, wind_speed: float, settings: Level3Settings,
         the part of the window run, t_end (s, earlier than settle + window when stopped at the
         first violation), wall_s, error ('' unless the run raised: then held is False).
     """
-    import shutil
-    import tempfile
-
     t0 = time.perf_counter()
     if seed is None:
         seed = settings.seed if settings.seed is not None else settings.seeds[0]
@@ -355,7 +356,6 @@ def _excursions(stack, eta_sp: np.ndarray, settings: Level3Settings) -> dict:
         held, max_position (m), max_heading_deg (deg) over the part of the window run,
         t_end (s).
     """
-    from marine_gnc.core.kinematics import ssa
     stack.run(settings.settle)
     t_end = settings.settle + settings.window
     n_end = int(round(t_end / stack.plant.period))
@@ -558,8 +558,6 @@ def run_level3(directions_deg: Sequence[float] = (0.0, 90.0, 180.0, 270.0),
         Bad directions, settings, worker count or scheduler, or a cluster without this
         marine_gnc (:class:`marine_gnc.runs.cluster.ClusterError`, one line).
     """
-    from marine_gnc.runs.cluster import connect
-
     st, table, d = _checked_run(directions_deg, settings, table, workers, scheduler)
     t0 = time.perf_counter()
     conn = connect(scheduler, workers, dashboard=dashboard)    # checked: ClusterError
@@ -698,7 +696,6 @@ def plot(result: Level3Result, path: Path, static=None, title: str = '') -> None
         The Level 2 (or 1) result of the case (any directions), drawn as the envelope.
     title : str
     """
-    from marine_gnc.capability import report as rep
     s = result.settings
     case = s.case
     trip = f', failure at {s.failure_at:g} s' if s.failure_at is not None else ''
@@ -713,7 +710,6 @@ def plot(result: Level3Result, path: Path, static=None, title: str = '') -> None
                       'Level 3: holds the last table row (not searched above)',
                       {'marker': 's', 'mfc': 'none', 'mec': 'tab:red', 'ms': 12}))
     if static is None:
-        from marine_gnc.capability.level1 import Level1Result
         d = np.asarray(result.directions_deg, float)
         kind = 'intact' if case == INTACT else 'group'
         static = Level1Result(d, {case: np.zeros(d.size)}, {case: np.zeros(d.size, bool)},

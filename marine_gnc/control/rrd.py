@@ -43,6 +43,8 @@ from marine_gnc.control.lq import lqr, lqtracker
 from marine_gnc.core.kinematics import ssa
 from marine_gnc.core.params import n_values, ParamSpec, Registry
 from marine_gnc.core.validation import shaped_array
+from marine_gnc.models import container as cs
+from marine_gnc.models.linearize import rrd_form, trim
 
 #: State names of the RRD model (13.106), in order.
 STATES = ('v', 'p', 'r', 'phi', 'psi')
@@ -542,7 +544,6 @@ def container_design_model(ship, U0: float, model: str = 'book'
         raise ValueError(f'model must be one of {DESIGN_MODELS}, got {model!r}')
     if not (math.isfinite(U0) and U0 > 0):
         raise ValueError(f'U0 must be positive, got {U0}')
-    from marine_gnc.models import container as cs
     if not isinstance(ship, cs.ContainerShip):
         raise ValueError('the RRD design models exist for the container ship only')
     if model == 'book':
@@ -551,7 +552,6 @@ def container_design_model(ship, U0: float, model: str = 'book'
         I44 = 0.5 * ship.rho * ship.L ** 5 * (i['Ix'] + i['Jx'])
         E = np.array([0.0, 1.0 / I44, 0.0, 0.0, 0.0])
         return A, B, E
-    from marine_gnc.models.linearize import rrd_form, trim
     A, B = rrd_form(ship, U0)
     x0, u0 = trim(ship, U0)
     idx = [cs.IV, cs.IP, cs.IR, cs.IPHI, cs.IPSI]

@@ -19,7 +19,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+import re
 from typing import Any, Callable, Iterable
+
+import yaml
 
 Validator = Callable[[Any], 'str | None']
 
@@ -213,7 +216,6 @@ def spec_table(specs: Iterable[ParamSpec]) -> str:
 def _node_pattern(key: str) -> str:
     """The regular expression of a parameter file's node section key (rcl's rules: ``/**``
     any namespaces, ``*`` one token; a key without a leading ``/`` is from the root)."""
-    import re
     key = key if key.startswith('/') else '/' + key
     out = ''
     for tok in key.strip('/').split('/'):
@@ -236,9 +238,6 @@ def parameter_source(argv: list[str], node: str, name: str) -> str | None:
     them in that order); None when neither sets it (or a file cannot be read: rcl would
     have refused it before any node started).
     """
-    import re
-
-    import yaml
     node_name = node.rpartition('/')[2]
     found = None
     for flag, value in zip(argv, argv[1:]):

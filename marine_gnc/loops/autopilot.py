@@ -22,7 +22,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from marine_gnc.core.config import ConfigError
+from marine_gnc.core.config import ConfigError, resolve
 from marine_gnc.control.heading import HEADING_LAWS, AutopilotDesign, SpeedPI
 from marine_gnc.control.depth import DEPTH_LAW, DEPTH_LAWS
 from marine_gnc.control.reference import AutopilotReference
@@ -33,6 +33,8 @@ from marine_gnc.loops.base import (OK, WARN, input_status, Loop, refused, Status
 from marine_gnc.core.names import (AUTOPILOT_DEPTH, AUTOPILOT_HEADING, AUTOPILOT_SPEED, IMU,
                                    STATE_ODOM)
 from marine_gnc.core.params import ParamSpec, check_values, defaults
+from marine_gnc.loops.craft_defaults import node_section, with_defaults
+from marine_gnc.models.craft import load_craft
 
 #: step assumed for the first IMU message (no previous stamp), s
 FIRST_DT = 0.1
@@ -112,7 +114,6 @@ def service_speed(craft) -> float:
 
 def load_autopilot_craft(vessel: str):
     """The craft of ``vessel`` (ConfigError on the ``vessel`` parameter when it is not one)."""
-    from marine_gnc.models.craft import load_craft
     try:
         return load_craft(vessel)
     except (ConfigError, ValueError) as exc:
@@ -124,8 +125,6 @@ def craft_section(vessel: str | None) -> tuple[str, dict]:
     autopilot's parameters, e.g. the law and the reference model's rate and acceleration
     limits (each with its source in the file). Empty for a craft without a file or
     section: the defaults of the specs (the container ship's) hold."""
-    from marine_gnc.loops.craft_defaults import node_section
-    from marine_gnc.core.config import resolve
     if not vessel:
         return '', {}
     try:
@@ -138,7 +137,6 @@ def craft_section(vessel: str | None) -> tuple[str, dict]:
 def _craft_defaults(specs_: list[ParamSpec], vessel: str | None) -> list[ParamSpec]:
     """``specs_`` with the defaults of ``defaults.autopilot`` of ``vessel`` that belong to
     them (the others are checked by :func:`specs`)."""
-    from marine_gnc.loops.craft_defaults import with_defaults
     path, sec = craft_section(vessel)
     names = {s.name for s in specs_}
     return with_defaults(specs_, {k: v for k, v in sec.items() if k in names}, path,
@@ -183,7 +181,6 @@ def specs(design: AutopilotDesign) -> list[ParamSpec]:
     ConfigError
         A ``defaults.autopilot`` entry of the craft file that is no parameter of it.
     """
-    from marine_gnc.loops.craft_defaults import with_defaults
     out = [VESSEL] + base_specs(design.craft, design.vessel_name) + design_specs(design)
     path, sec = craft_section(design.vessel_name)
     with_defaults(out, sec, path, 'defaults.autopilot')     # refuses an unknown name

@@ -42,6 +42,7 @@ from marine_gnc.allocation.thrust_allocation import dof_capability
 from marine_gnc.control.dp.base import DPLaw
 from marine_gnc.control.dp.registry import REGISTRY
 from marine_gnc.control.reference import ReferenceModel3
+from marine_gnc.core.config import ConfigError
 from marine_gnc.core.kinematics import ssa
 from marine_gnc.loops.base import (ERROR, OK, WARN, HoldOne, input_status, Loop, refused,
                                    Status, try_designs)
@@ -49,6 +50,7 @@ from marine_gnc.loops.base import (ERROR, OK, WARN, HoldOne, input_status, Loop,
 from marine_gnc.core.names import DP_SETPOINT as SETPOINT, STATE_ODOM as STATE
 from marine_gnc.core.names import DP_VELOCITY_SETPOINT as VELOCITY_SETPOINT
 from marine_gnc.core.params import ParamSpec, n_values
+from marine_gnc.loops.craft_defaults import node_section, with_defaults
 
 #: step assumed for the first state message (no previous stamp), s
 FIRST_DT = 0.1
@@ -161,8 +163,6 @@ def parameter_specs(vessel) -> list[ParamSpec]:
     reference model's."""
     specs = (shared_specs(vessel) + REGISTRY.specs() + list(VELOCITY_PARAMS)
              + list(REFERENCE_PARAMS))
-    from marine_gnc.core.config import ConfigError
-    from marine_gnc.loops.craft_defaults import node_section, with_defaults
     try:
         path, sec = node_section(vessel.name, 'dp_controller')
     except ConfigError:         # a vessel given by a path outside config/vessels

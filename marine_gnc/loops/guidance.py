@@ -22,6 +22,9 @@ import numpy as np
 from marine_gnc.core.config import ConfigError
 from marine_gnc.guidance.los import METHODS, SWITCHING, LosGuidance, LosOutput, clean_route
 from marine_gnc.loops.base import ERROR, OK, WARN, Loop, Refused, refused, Status
+from marine_gnc.loops.craft_defaults import (SHIP_LENGTHS, craft_length, node_section,
+                                             with_defaults)
+from marine_gnc.models.craft import is_craft_config, load_craft
 #: input topics (the names the refusal counters use)
 from marine_gnc.core.names import STATE_ODOM, WAYPOINTS
 from marine_gnc.core.params import ParamSpec
@@ -104,7 +107,6 @@ def craft_guidance_defaults(vessel: str) -> tuple[str, dict]:
     section, the length rule :data:`LENGTH_RULE` times its length ``main.L`` for every
     length it does not give in ``ship_lengths``, ``speed`` = its service speed (1 m/s when
     it has none) and ``ilos_sigma`` = speed / 4 unless given."""
-    from marine_gnc.loops.craft_defaults import SHIP_LENGTHS, craft_length, node_section
     path, sec = node_section(vessel, 'los_guidance')
     sec = dict(sec)
     L = craft_length(vessel)
@@ -134,7 +136,6 @@ def craft_guidance_defaults(vessel: str) -> tuple[str, dict]:
 def _service_speed(vessel: str) -> float:
     """The craft's service speed (m/s): 1 m/s for a craft without one, as the simulator
     and the autopilot assume."""
-    from marine_gnc.models.craft import is_craft_config, load_craft
     if not is_craft_config(vessel):
         return 1.0
     return float(getattr(load_craft(vessel), 'service_speed', 1.0))
@@ -148,7 +149,6 @@ def guidance_specs(vessel: str) -> list[ParamSpec]:
     ConfigError
         No such vessel, or a bad ``defaults.los_guidance`` entry (file and key named).
     """
-    from marine_gnc.loops.craft_defaults import with_defaults
     path, values = craft_guidance_defaults(vessel)
     return with_defaults(PARAMS, values, path, 'defaults.los_guidance')
 

@@ -27,6 +27,7 @@ from marine_gnc.core.config import ConfigError, load_yaml, resolve
 from marine_gnc.environment.wave_loads import SPECTRA, roll_restoring, WaveRollMoment
 from marine_gnc.core.frames import finite as _finite
 from marine_gnc.loops.base import OK, WARN, Loop, Status
+from marine_gnc.loops.craft_defaults import node_section, with_defaults
 # the datum parameters (degrees, the deprecated radians) and their rules, for the shells
 from marine_gnc.loops.datum import (  # noqa: F401
     DATUM_DEG, DATUM_SPECS, datum_followers, datum_radians, resolve_datum)
@@ -151,7 +152,6 @@ def craft_specs(craft: Craft, vessel_name: str | None = None) -> list[ParamSpec]
     ``defaults.simulator`` section of the vessel YAML ``vessel_name`` when given
     (:mod:`marine_gnc.loops.craft_defaults`, as the guidance and the autopilot take theirs)."""
     if vessel_name is not None:
-        from marine_gnc.loops.craft_defaults import node_section, with_defaults
         path, values = node_section(vessel_name, 'simulator')
         return with_defaults(craft_specs(craft), values, path, 'defaults.simulator')
     service = float(getattr(craft, 'service_speed', 1.0))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from marine_gnc.models import container as cs
 from marine_gnc.models.craft import Craft
 
 
@@ -93,7 +94,6 @@ def rrd_form(craft: Craft, U0: float, eps: float = 1e-6) -> tuple[np.ndarray, np
     :func:`trim` (surge, position and shaft rows dropped: they decouple at the trim point to
     first order).
     """
-    from marine_gnc.models import container as cs
     x0, u0 = trim(craft, U0)
     A, B = linearize(craft, x0, u0, eps=eps)
     idx = [cs.IV, cs.IP, cs.IR, cs.IPHI, cs.IPSI]

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from marine_gnc.models.linearize import rrd_form
+
 
 @dataclass(frozen=True)
 class NomotoParameters:
@@ -103,7 +105,6 @@ def identify(craft, U0: float, eps: float = 1e-6) -> NomotoParameters:
     (:func:`marine_gnc.models.linearize.rrd_form`), reduced to sway-yaw with
     :func:`sway_yaw_residualized`; the approximation (13.109) of the 4-DOF yaw dynamics.
     """
-    from marine_gnc.models.linearize import rrd_form
     A5, B5 = rrd_form(craft, U0, eps=eps)
     A, b = sway_yaw_residualized(A5[:4, :4], B5[:4, 0])
     K, T1, T2, T3 = second_order(A, b)

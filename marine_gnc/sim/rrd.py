@@ -17,10 +17,13 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
+from scipy.linalg import expm
 
 from marine_gnc.control.rrd import FinPair, RollDampingController
 from marine_gnc.core.kinematics import ssa
+from marine_gnc.models import container as cs
 from marine_gnc.models.craft import ActuatorServo, rk4
+from marine_gnc.models.linearize import trim
 from marine_gnc.core.validation import shaped_array
 
 
@@ -77,7 +80,6 @@ def simulate_linear(A, B, E, controller: RollDampingController, load, T_end: flo
     of t); the servos limit magnitude to ``controller.u_max`` and rate to ``u_rate``.
     ``roll_on(t)`` (optional) switches the roll feedback during the run.
     """
-    from scipy.linalg import expm
     A = shaped_array('A', A, (5, 5))
     B = shaped_array('B', B, (5, None))
     m = B.shape[1]
@@ -120,8 +122,6 @@ def simulate_craft(craft, controller: RollDampingController, disturbance, T_end:
     With ``fins`` the controller's second input is the fin angle; its moment is added to
     the load (fins are no actuator of the craft model), through a :func:`Servo`.
     """
-    from marine_gnc.models.linearize import trim
-    from marine_gnc.models import container as cs
     x, u0 = trim(craft, U0)
     servo = ActuatorServo(craft.actuators)
     servo.u = u0.copy()
