@@ -65,7 +65,7 @@ class QP:
 
 def solve_daqp(qp: QP, tol: float = 1e-10) -> np.ndarray:
     """Solve with daqp; simple bounds on the first variables, equality rows by ``sense``."""
-    import daqp
+    import daqp  # lazy: an optional solver (available() tells)
     nb = qp.lb.size
     m_eq, m_in = qp.b_eq.size, qp.b_in.size
     A = np.vstack((qp.A_eq, qp.A_in)) if qp.A_stack is None else qp.A_stack
@@ -83,7 +83,7 @@ def solve_daqp(qp: QP, tol: float = 1e-10) -> np.ndarray:
 
 def solve_quadprog(qp: QP) -> np.ndarray:
     """Solve with quadprog (constraints as C^T x >= b, equalities first)."""
-    import quadprog
+    import quadprog  # lazy: an optional solver (available() tells)
     nb = qp.lb.size
     n = qp.n
     eye = np.eye(nb, n)
@@ -105,7 +105,7 @@ def solve_scipy(qp: QP, x0: np.ndarray | None = None, tol: float = 1e-8) -> np.n
     value at the minimum-norm point of the equality constraints (a lower bound of the
     optimum); that point is also the default start.
     """
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize  # lazy: scipy.optimize, 0.1 s at start-up
     nb = qp.lb.size
     y_eq = np.linalg.lstsq(qp.A_eq, qp.b_eq, rcond=None)[0] if qp.b_eq.size else np.zeros(qp.n)
     scale = max(float(y_eq @ (qp.h * y_eq)), 1e-12)

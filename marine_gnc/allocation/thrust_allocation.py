@@ -661,7 +661,7 @@ class ThrustAllocator:
             Each [X, Y, N]; a controller saturating each DOF to [tau_min, tau_max] of the pure
             capability asks for something the thrusters can give in that DOF.
         """
-        from scipy.optimize import linprog
+        from scipy.optimize import linprog  # lazy: scipy.optimize, 0.1 s at start-up
         mask = self.failed_mask(failed)
         key = (mask.tobytes(), pure)
         if key in self._cap_cache:

@@ -195,8 +195,8 @@ def static_terms(vessel: str, direction_deg: float, wind_speed: float,
     """The thrust loss factor per thruster ([3.9.5]) and the mean drift per Hs^2 (N/m^2) of
     the static levels for one weather and direction (the [3.7] formula, or the vessel's
     drift table when it has one)."""
-    from marine_gnc.capability import dnv_st_0111 as dnv
-    from marine_gnc.capability.dnv import DNVCapability, model_for_level2
+    from marine_gnc.capability import dnv_st_0111 as dnv  # lazy: scipy.optimize, 0.1 s at start-up
+    from marine_gnc.capability.dnv import DNVCapability, model_for_level2  # lazy: dnv_st_0111 too
     dpv = dnv.load_dp_vessel(vessel, 3)
     model, drift = model_for_level2(vessel)
     eng = DNVCapability(dpv, 2, table, model=model, drift=drift)
@@ -284,8 +284,8 @@ def _stack_in_weather(direction_deg: float, wind_speed: float, settings: Level3S
         ``(stack, eta_sp)``: the :class:`marine_gnc.runs.dp_stack.DPStack` and the setpoint
         (the initial pose).
     """
-    from marine_gnc.runs.dp_stack import scenario_stack
-    from marine_gnc.runs.scenario import load_scenario
+    from marine_gnc.runs.dp_stack import scenario_stack  # lazy: 0.5 s, needed only to simulate
+    from marine_gnc.runs.scenario import load_scenario  # lazy: 0.5 s, needed only to simulate
     sc = load_scenario(settings.scenario)
     sc.timeline = []
     vessel = settings.vessel or sc.vessel
@@ -617,7 +617,7 @@ def _bisect_on_cluster(client, searches: list[_Search], st: Level3Settings,
     progress : callable or None
         Called with each finished simulation row.
     """
-    from dask.distributed import as_completed
+    from dask.distributed import as_completed  # lazy: dask only with a cluster
     table_f = client.scatter(table, broadcast=True)
     seeds = [st.seed] if st.seed is not None else list(st.seeds)
     owner = {}
@@ -657,8 +657,8 @@ def static_limits(directions_deg: Sequence[float], vessel: str = DEFAULT_VESSEL,
     -------
     marine_gnc.capability.level1.Level1Result
     """
-    from marine_gnc.capability import dnv_st_0111 as dnv
-    from marine_gnc.capability.dnv import DNVCapability, model_for_level2
+    from marine_gnc.capability import dnv_st_0111 as dnv  # lazy: scipy.optimize, 0.1 s at start-up
+    from marine_gnc.capability.dnv import DNVCapability, model_for_level2  # lazy: dnv_st_0111 too
     model, drift = model_for_level2(vessel) if level == 2 else (None, None)
     eng = DNVCapability(dnv.load_dp_vessel(vessel, level), level, table, model=model,
                         drift=drift)
@@ -675,8 +675,8 @@ def case_actuators(case: str, vessel: str = DEFAULT_VESSEL) -> tuple[str, ...]:
         Unknown case (the message lists the known ones); ConfigError for a vessel without
         DNV data.
     """
-    from marine_gnc.capability import dnv_st_0111 as dnv
-    from marine_gnc.capability.dnv import DNVCapability
+    from marine_gnc.capability import dnv_st_0111 as dnv  # lazy: scipy.optimize, 0.1 s at start-up
+    from marine_gnc.capability.dnv import DNVCapability  # lazy: dnv_st_0111 too
     eng = DNVCapability(dnv.load_dp_vessel(vessel, 3), 1)
     if case not in eng.case_failed:
         raise ValueError(f'unknown case "{case}"; known: {", ".join(eng.cases)}')

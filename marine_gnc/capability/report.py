@@ -55,9 +55,9 @@ def plot(result: Level1Result, path: Path, title: str = '', cases: Sequence[str]
     subtitle : str, optional
         Second title line (default: the notation).
     """
-    import matplotlib
+    import matplotlib  # lazy: matplotlib only for the plot
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib only for the plot
 
     fig = plt.figure(figsize=(8.0, 9.4))
     ax = _polar_axes(fig, result.table)

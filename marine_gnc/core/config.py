@@ -45,6 +45,7 @@ def config_dir() -> Path:
     if (here / 'vessels').is_dir():     # source tree (venv runs, tests)
         return here
     try:
+        # lazy: ament_index_python only in a ROS install, not in the venv
         from ament_index_python.packages import get_package_share_directory
         return Path(get_package_share_directory('marine_gnc')) / 'config'
     except Exception:  # noqa: BLE001 - any failure means: not installed through ament

@@ -176,9 +176,9 @@ def plot_roll_damping(path: str | Path, t, runs: dict, title: str = 'Rudder-roll
     ``runs`` maps a label to a dict with arrays 'phi', 'p', 'psi_err', 'delta' (rad) sampled
     at ``t``; missing keys are skipped. Writes a PNG (matplotlib, Agg) and returns its path.
     """
-    import matplotlib
+    import matplotlib  # lazy: matplotlib only for the plot
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib only for the plot
 
     keys = (('phi', 'roll phi (deg)'), ('p', 'roll rate p (deg/s)'),
             ('psi_err', 'heading error (deg)'), ('delta', 'rudder (deg)'))
@@ -198,9 +198,9 @@ def plot_roll_damping(path: str | Path, t, runs: dict, title: str = 'Rudder-roll
 
 def plot_msi(path: str | Path, exposure_hours=(0.5, 1.0, 2.0, 4.0, 8.0)) -> Path:
     """Figures 13.6 (ISO curves) and 13.7 (O'Hanlon-McCauley MSI) in one PNG."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib only for the plot
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib only for the plot
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.5))
     for t in exposure_hours:

@@ -312,7 +312,7 @@ class ContainerShip(Craft):
 
     def trim_shaft_speed(self, U0: float) -> float:
         """Shaft speed n (rad/s) for straight-ahead steady speed U0, delta = 0, calm water."""
-        from scipy.optimize import brentq
+        from scipy.optimize import brentq  # lazy: scipy.optimize, 0.1 s at start-up
         if not (math.isfinite(U0) and U0 > 0.0):
             raise ValueError(f'U0 must be > 0, got {U0}')
         hi = self.actuators[ISHAFT].max
@@ -323,7 +323,7 @@ class ContainerShip(Craft):
 
     def steady_speed(self, n: float) -> float:
         """Steady straight-ahead speed (m/s) at shaft speed n (rad/s)."""
-        from scipy.optimize import brentq
+        from scipy.optimize import brentq  # lazy: scipy.optimize, 0.1 s at start-up
         return float(brentq(lambda U: self.surge_force(U, n), 0.05, 30.0, xtol=1e-13,
                             rtol=1e-15))
 

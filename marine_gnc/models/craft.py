@@ -181,7 +181,7 @@ CRAFT_ENTRY_POINTS = 'marine_gnc.crafts'
 def _registered_entry_point(spec: str):
     """The entry point of :data:`CRAFT_ENTRY_POINTS` named ``spec`` (or whose value it is),
     or None. Listing entry points reads package metadata; nothing is imported."""
-    from importlib.metadata import entry_points
+    from importlib.metadata import entry_points  # lazy: 40 ms at a node's start-up
     for ep in entry_points(group=CRAFT_ENTRY_POINTS):
         if spec in (ep.name, ep.value.replace(' ', '')):
             return ep
