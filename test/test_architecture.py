@@ -11,15 +11,19 @@ a loop core that runs without ROS.
    allocation, plant step, watchdog or pairing objects): it calls its loop.
 4. Issue 28, the layer rule (:data:`LAYERS`), from the parsed imports of every module: no
    import of a higher layer, no import cycle, no private name imported from another
-   package; each shown to fail on a planted example.
+   package, no import inside a function without a comment saying why it is lazy; each
+   shown to fail on a planted example.
 """
 
 from __future__ import annotations
 
 import ast
+import functools
+import io
 from pathlib import Path
 import subprocess
 import sys
+import tokenize
 
 import pytest
 
@@ -197,6 +201,51 @@ def import_cycles(imports: dict) -> list[list[str]]:
     return out
 
 
+def uncommented_function_imports(pkg: Path) -> list[str]:
+    """'module (line n): statement' for every import inside a function or method body of a
+    ``pkg`` module (parsed, not run; nested functions and classes included) with no
+    comment on one of its lines or the line above: an import left in a function says why
+    it is lazy (issue 28). Comments are the tokenizer's, so a ``#`` in a string is none."""
+    out = []
+    for path in sorted(pkg.rglob('*.py')):
+        src = path.read_text()
+        tree = ast.parse(src, str(path))
+        comments = {tok.start[0] for tok in tokenize.generate_tokens(io.StringIO(src).readline)
+                    if tok.type == tokenize.COMMENT}
+        lines = src.splitlines()
+        found = {}
+        for fn in ast.walk(tree):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for node in ast.walk(fn):
+                    if isinstance(node, (ast.Import, ast.ImportFrom)):
+                        found[node.lineno] = node     # once, however deeply nested
+        for n, node in sorted(found.items()):
+            if not comments.intersection(range(n - 1, node.end_lineno + 1)):
+                out.append(f'{_module_name(pkg, path)} (line {n}): {lines[n - 1].strip()}')
+    return out
+
+
+@functools.cache
+def _uncommented_in_marine_gnc() -> tuple[str, ...]:
+    return tuple(uncommented_function_imports(PKG))
+
+
+#: the top-level packages and modules of marine_gnc (``__init__``: the package's own)
+PARTS = sorted({p.relative_to(PKG).parts[0].removesuffix('.py') for p in PKG.rglob('*.py')})
+
+
+@pytest.mark.parametrize('part', PARTS)
+def test_no_uncommented_import_in_a_function(part):
+    """An import inside a function has a comment saying why it is not at the top of its
+    module (an import cycle, a module heavy for a command's start-up, an optional package,
+    rclpy where the module imports without ROS): issue 28. One case per top-level package
+    of marine_gnc, all of them together the whole package."""
+    def part_of(found: str) -> str:
+        names = found.split(' ', 1)[0].split('.')
+        return names[1] if len(names) > 1 else '__init__'
+    assert [x for x in _uncommented_in_marine_gnc() if part_of(x) == part] == []
+
+
 def test_the_layer_rule_holds_for_marine_gnc():
     """core < models, environment < control, estimation, allocation, guidance, sim, metrics
     < loops < runs, capability < nodes: no upward import, no cycle, no private name imported
@@ -246,3 +295,35 @@ def test_the_layer_rule_catches_a_planted_private_import(tmp_path):
     assert private_imports(imports) == ['marine_gnc.sim.s imports marine_gnc.control.rrd._mat '
                                         '(line 1)']
     assert upward_imports(imports) == []    # sim and control share a layer
+
+
+def test_uncommented_function_imports_catches_a_planted_one(tmp_path):
+    _plant(tmp_path, {
+        'control/a.py': (
+            'import math\n'                                  # module level: not counted
+            '\n\n'
+            'def f():\n'
+            '    import json\n'                              # line 5: caught
+            '    return json, math\n'
+            '\n\n'
+            'def g():\n'
+            '    import numpy  # lazy: a reason\n'           # a comment on the line
+            '    # lazy: a reason above\n'
+            '    from os import path\n'                      # a comment on the line above
+            '    from os.path import (join,\n'
+            '                         split)  # lazy: why\n'  # on the statement's last line
+            '    s = "# a string, no comment"\n'
+            '    import re\n'                                # line 16: caught
+            '    return numpy, path, join, split, s, re\n'
+            '\n\n'
+            'class C:\n'
+            '    def m(self):\n'
+            '        def inner():\n'
+            '            from marine_gnc.control import b\n'  # line 23: caught once
+            '            return b\n'
+            '        return inner\n'),
+        'control/b.py': 'from marine_gnc.control.a import f  # module level\n'})
+    assert uncommented_function_imports(tmp_path / 'marine_gnc') == [
+        'marine_gnc.control.a (line 5): import json',
+        'marine_gnc.control.a (line 16): import re',
+        'marine_gnc.control.a (line 23): from marine_gnc.control import b']
