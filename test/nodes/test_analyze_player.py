@@ -258,7 +258,7 @@ def test_every_json_file_the_package_writes_goes_through_jsonout():
     found = set()
     for f in root.rglob('*.py'):
         rel = str(f.relative_to(root))
-        if rel == 'jsonout.py':
+        if rel == 'core/jsonout.py':
             continue
         for line in f.read_text().splitlines():
             if re.search(r'\bjson\.dumps?\(', line):

@@ -282,9 +282,15 @@ def test_setpoint_cli_turns_the_ship_and_a_live_switch_keeps_the_rudder(domain_i
             res = _set_remote(probe, {'law': law})
             assert res[0].successful, res[0].reason
             probe.spin_until(lambda: len(probe.msgs[c.ACTUATOR_COMMAND]) > n0 + 200, 30.0)
-            rud = [m.position[0] for m in probe.msgs[c.ACTUATOR_COMMAND][n0 - 50:]]
-            jump = np.degrees(np.abs(np.diff(rud)).max())
-            print(f'switch to {law} at {heading():.1f} deg: largest rudder step {jump:.4f} deg')
+            cmds = probe.msgs[c.ACTUATOR_COMMAND][n0 - 50:]
+            rud = np.array([m.position[0] for m in cmds])
+            # per control period: under load the probe's depth-10 reader can miss commands
+            # (hog run of e017600: a 3.7 deg step across a gap), the rate limit allows more
+            gap = np.diff([c.stamp_to_sec(m.header.stamp) for m in cmds])
+            periods = np.maximum(1.0, np.round(gap / np.median(gap)))
+            jump = np.degrees((np.abs(np.diff(rud)) / periods).max())
+            print(f'switch to {law} at {heading():.1f} deg: largest rudder step {jump:.4f} deg '
+                  f'per period ({int(np.sum(periods > 1))} gaps in what the probe got)')
             assert jump < 1.0, law
         # a failing design is refused across processes too
         res = _set_remote(probe, {'sliding_mode.lambda': 0.0})

@@ -246,6 +246,35 @@ def test_no_uncommented_import_in_a_function(part):
     assert [x for x in _uncommented_in_marine_gnc() if part_of(x) == part] == []
 
 
+#: issue 28: the longest a function of marine_gnc may be (``def`` line to last line)
+MAX_FUNCTION_LINES = 80
+
+
+def long_functions(pkg: Path, limit: int = MAX_FUNCTION_LINES) -> list[str]:
+    """'path:line name (n lines)' of every function or method of ``pkg`` longer than
+    ``limit`` lines (parsed)."""
+    out = []
+    for path in sorted(pkg.rglob('*.py')):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > limit:
+                    out.append(f'{path.relative_to(pkg.parent)}:{node.lineno} {node.name} '
+                               f'({n} lines)')
+    return out
+
+
+def test_no_function_of_marine_gnc_is_longer_than_80_lines(tmp_path):
+    """Issue 28: a function longer than 80 lines is cut into named steps; the check itself
+    catches a planted 81-line function and lets an 80-line one pass."""
+    assert long_functions(PKG) == []
+    body = ''.join(f'    x{i} = {i}\n' for i in range(79))
+    _plant(tmp_path, {'core/a.py': 'def ok():\n' + body,
+                      'core/b.py': 'def too_long():\n' + body + '    return x0\n'})
+    assert long_functions(tmp_path / 'marine_gnc') == [
+        'marine_gnc/core/b.py:1 too_long (81 lines)']
+
+
 def test_the_layer_rule_holds_for_marine_gnc():
     """core < models, environment < control, estimation, allocation, guidance, sim, metrics
     < loops < runs, capability < nodes: no upward import, no cycle, no private name imported
