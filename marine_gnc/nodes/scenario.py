@@ -346,23 +346,24 @@ def _stop(procs: dict) -> dict:
     return codes
 
 
-def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
-                 record_bag: bool = True, make_plot: bool = True,
-                 wall_timeout: float | None = None,
-                 composed: bool | None = None, namespace: str = '') -> tuple[int, dict]:
-    """Run a scenario end to end; return (exit code, summary).
+def _node_parameters(sc: Scenario, overrides: dict) -> dict:
+    """The run's own parameters of every node it starts (the use case's file gives the rest).
 
-    ``composed``: the nodes composed in this process, on the recorder's executor (default:
-    the scenario's ``composed``, else one process per node). ``namespace``: the vessel's
-    namespace ('' for none); its nodes and the runner use ``/<namespace>/clock``.
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario; its own parameters (``own``, else ``nodes``) by node.
+    overrides : dict
+        ``--set`` values by node, applied last.
+
+    Returns
+    -------
+    dict
+        ``{node: {parameter: value}}``: every node with the scenario's vessel; the simulator
+        paused (until the recorder is on the graph) with the scenario's lockstep, real-time
+        factor and seed unless given; every other node on simulated time.
     """
-    composed = sc.composed if composed is None else bool(composed)
-    ns = use_cases.namespace_prefix(namespace)
-    out.mkdir(parents=True, exist_ok=True)
-    # a bad vessel file fails here, before any process starts
-    (load_craft if is_craft_vessel(sc.vessel) else load_vessel)(sc.vessel)
     params = {}
-    # the run's own parameters per node; the use case's file gives the rest
     for node, p in (sc.own or sc.nodes).items():
         q = dict(p)
         q.setdefault('vessel', sc.vessel)
@@ -375,148 +376,306 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
             q['use_sim_time'] = True
         q.update(overrides.get(node, {}))
         params[node] = q
-    # what each node gets in all (the file's, then the run's own)
-    effective = {n: {**sc.nodes.get(n, {}), **q} for n, q in params.items()}
-    sim_p = effective['simulator']
-    datum = datum_radians(sim_p)        # datum_lat_deg/lon_deg, or the deprecated radians
-    wave_tp = float(sim_p.get('wave_tp', 9.0))
-    win = sim_p.get('gnss_dropout_windows', [])
-    dropout = (float(win[0]), float(win[1])) if len(win) >= 2 and win[1] > win[0] else None
+    return params
 
-    env = dict(os.environ)
-    root = str(Path(__file__).resolve().parents[2])
-    env['PYTHONPATH'] = root + os.pathsep + env.get('PYTHONPATH', '')
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    procs = {}
-    logs = {}
-    # Every run is recorded: the summary is computed from the bag (with --no-bag, from a
-    # scratch bag that is removed afterwards).
-    scratch = None if record_bag else tempfile.TemporaryDirectory(prefix='scenario_bag_')
-    bag_path = out / 'bag' if record_bag else Path(scratch.name) / 'bag'
-    topics = recorded_topics(sc)
-    bag = open_bag(bag_path, topics, ns)
-    info = analysis.RunInfo.from_scenario(sc, wave_tp, dropout, datum, sc.vessel)
-    bag.set_custom_data(analysis.RUN_INFO_KEY, info.to_json())
-    ctx = Context()
-    use_case_file = ['--params-file', str(sc.params_file)] if sc.params_file else []
-    # composed: the nodes' parameters by node name, from the use case's file and one params
-    # file with the run's own, as ``stack``; each node's remaps as node-specific rules
-    args = ['scenario', '--ros-args'] + use_cases.ros_arguments(ns)
-    if composed:
-        args += use_case_file + ['--params-file', str(_write_stack_params(out, params, ns))]
-        for n in params:
-            args += use_cases.ros_arguments('', sc.remap.get(n), node=n)
-    rclpy.init(context=ctx, args=args, domain_id=int(env.get('ROS_DOMAIN_ID', '0')))
-    node = Collector(sc, bag, topics, context=ctx)
-    # the C++ events executor: the Python one rebuilt its wait set for every message and
-    # could not keep up with a loop at RTF 40 (11 topics, 100 messages per simulated s)
-    ex = c.make_executor(context=ctx)
-    if composed:
-        ex = IntraProcess(ex)
-    ex.add_node(node)
-    code = 0
-    t_wall0 = t_run0 = time.monotonic()
-    limit = wall_timeout or (sc.duration / 2.0 + 300.0)
-    run_wall = 0.0
-    broke = ''
-    built: list = []
-    try:
-        # Everyone but the simulator first, so that the loop is closed when time starts.
-        others = [n for n in params if n != 'simulator']
-        if composed:
-            broke, t_run0 = _run_composed(node, ex, others, built, quiet, limit, t_wall0)
-        for name in ([] if composed else others + ['simulator']):
+
+class _ScenarioRun:
+    """The state one :func:`run_scenario` threads through its steps, in their order:
+    :meth:`open_bag`, :meth:`start_ros`, :meth:`play` (which ends by stopping and closing
+    everything it started), :meth:`finish`.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario run.
+    out : Path
+        Output directory (exists).
+    params : dict
+        The run's own parameters by node (:func:`_node_parameters`).
+    effective : dict
+        What each node gets in all (the use case's file's, then the run's own), by node.
+    ns : str
+        The vessel's namespace, '' or ``/NS``.
+    composed : bool
+        The nodes composed in this process instead of one process each.
+    quiet : bool
+        No progress lines and no printed summary.
+    """
+
+    def __init__(self, sc: Scenario, out: Path, params: dict, effective: dict, ns: str,
+                 composed: bool, quiet: bool):
+        self.sc, self.out, self.params, self.effective = sc, out, params, effective
+        self.ns, self.composed, self.quiet = ns, composed, quiet
+        self.sim_p = effective['simulator']
+        self.datum = datum_radians(self.sim_p)  # datum_lat_deg/lon_deg, or the deprecated radians
+        self.wave_tp = float(self.sim_p.get('wave_tp', 9.0))
+        win = self.sim_p.get('gnss_dropout_windows', [])
+        self.dropout = (float(win[0]), float(win[1])) if len(win) >= 2 and win[1] > win[0] \
+            else None
+        env = dict(os.environ)
+        root = str(Path(__file__).resolve().parents[2])
+        env['PYTHONPATH'] = root + os.pathsep + env.get('PYTHONPATH', '')
+        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        self.env = env
+        self.procs: dict = {}
+        self.logs: dict = {}
+
+    def open_bag(self, record_bag: bool) -> None:
+        """Open the run's bag with its run info (the summary is computed from it).
+
+        Parameters
+        ----------
+        record_bag : bool
+            The bag in ``out/bag``; without, a scratch bag that :meth:`finish` removes.
+        """
+        # Every run is recorded: the summary is computed from the bag (with --no-bag, from a
+        # scratch bag that is removed afterwards).
+        self.scratch = None if record_bag else \
+            tempfile.TemporaryDirectory(prefix='scenario_bag_')
+        self.bag_path = self.out / 'bag' if record_bag else Path(self.scratch.name) / 'bag'
+        self.topics = recorded_topics(self.sc)
+        self.bag = open_bag(self.bag_path, self.topics, self.ns)
+        info = analysis.RunInfo.from_scenario(self.sc, self.wave_tp, self.dropout, self.datum,
+                                              self.sc.vessel)
+        self.bag.set_custom_data(analysis.RUN_INFO_KEY, info.to_json())
+
+    def start_ros(self, wall_timeout: float | None) -> None:
+        """Initialize rclpy with the runner's arguments and build the recorder
+        (:class:`Collector`) on its executor; the wall clock starts.
+
+        Parameters
+        ----------
+        wall_timeout : float, optional
+            Wall-clock limit of the run (s); by default half the duration plus 300 s.
+        """
+        sc, ns = self.sc, self.ns
+        self.ctx = Context()
+        self.use_case_file = ['--params-file', str(sc.params_file)] if sc.params_file else []
+        # composed: the nodes' parameters by node name, from the use case's file and one params
+        # file with the run's own, as ``stack``; each node's remaps as node-specific rules
+        args = ['scenario', '--ros-args'] + use_cases.ros_arguments(ns)
+        if self.composed:
+            args += self.use_case_file + ['--params-file',
+                                          str(_write_stack_params(self.out, self.params, ns))]
+            for n in self.params:
+                args += use_cases.ros_arguments('', sc.remap.get(n), node=n)
+        rclpy.init(context=self.ctx, args=args,
+                   domain_id=int(self.env.get('ROS_DOMAIN_ID', '0')))
+        self.node = Collector(sc, self.bag, self.topics, context=self.ctx)
+        # the C++ events executor: the Python one rebuilt its wait set for every message and
+        # could not keep up with a loop at RTF 40 (11 topics, 100 messages per simulated s)
+        self.ex = c.make_executor(context=self.ctx)
+        if self.composed:
+            self.ex = IntraProcess(self.ex)
+        self.ex.add_node(self.node)
+        self.t_wall0 = self.t_run0 = time.monotonic()
+        self.limit = wall_timeout or (sc.duration / 2.0 + 300.0)
+        self.run_wall = 0.0
+        self.broke = ''
+        self.built: list = []
+
+    def play(self) -> None:
+        """Start the nodes, run simulated time to the duration, drain what is in flight;
+        then, whatever happened, stop and close everything (:meth:`_close`)."""
+        try:
+            # Everyone but the simulator first, so that the loop is closed when time starts.
+            others = [n for n in self.params if n != 'simulator']
+            if self.composed:
+                self.broke, self.t_run0 = _run_composed(self.node, self.ex, others, self.built,
+                                                        self.quiet, self.limit, self.t_wall0)
+            else:
+                self._start_processes(others)
+                self._start_time()
+                self._run_processes()
+            self.run_wall = time.monotonic() - self.t_run0
+            self._drain()
+        finally:
+            self._close()
+
+    def _start_processes(self, others: list) -> None:
+        """Start a process per node, the simulator last once the others are on the graph.
+
+        Parameters
+        ----------
+        others : list of str
+            Every node but the simulator, in the order they start.
+        """
+        for name in others + ['simulator']:
             if name == 'simulator':
-                _wait_for_nodes(ex, node, others, procs)
-            pf = _write_params(out, name, params[name], ns)
-            logs[name] = open(out / f'{name}.log', 'w', encoding='utf-8')
-            procs[name] = subprocess.Popen(
+                _wait_for_nodes(self.ex, self.node, others, self.procs)
+            pf = _write_params(self.out, name, self.params[name], self.ns)
+            self.logs[name] = open(self.out / f'{name}.log', 'w', encoding='utf-8')
+            self.procs[name] = subprocess.Popen(
                 [sys.executable, '-m', f'marine_gnc.nodes.{name}', '--ros-args']
-                + use_case_file + ['--params-file', str(pf)]
-                + use_cases.ros_arguments(ns, sc.remap.get(name)),
-                env=env, stdout=logs[name], stderr=subprocess.STDOUT, start_new_session=True)
+                + self.use_case_file + ['--params-file', str(pf)]
+                + use_cases.ros_arguments(self.ns, self.sc.remap.get(name)),
+                env=self.env, stdout=self.logs[name], stderr=subprocess.STDOUT,
+                start_new_session=True)
+
+    def _start_time(self) -> None:
+        """Wait (30 s at most) until the recorder hears the loop, send what goes before
+        time starts, un-pause the simulator; simulated time starts on the wall clock."""
+        node, ex = self.node, self.ex
         t_end = time.monotonic() + 30.0
-        while not composed and not node.recording() and time.monotonic() < t_end:
+        while not node.recording() and time.monotonic() < t_end:
             ex.spin_once(timeout_sec=0.05)
-        if not composed:
-            node.send_initial()     # a route, setpoints at t = 0: delivered before time runs
-            _spin(ex, 0.5 if node.pub_route or node.pub_ap else 0.0)
-        if not composed and not node.start_time(ex):
-            broke = f'the simulator did not start (see {out}/simulator.log)'
-        if not composed:
-            t_run0 = time.monotonic()
+        node.send_initial()     # a route, setpoints at t = 0: delivered before time runs
+        _spin(ex, 0.5 if node.pub_route or node.pub_ap else 0.0)
+        if not node.start_time(ex):
+            self.broke = f'the simulator did not start (see {self.out}/simulator.log)'
+        self.t_run0 = time.monotonic()
+
+    def _run_processes(self) -> None:
+        """Spin the recorder until simulated time reaches the duration, a node exits or the
+        wall-clock limit is reached (``broke`` says which); progress every tenth."""
+        node, sc = self.node, self.sc
         next_report = 0.0
         # the plant's time is a float sum of its steps: the sample at the duration may be
         # stamped a few ns early (1999.999999995 s), and the next one is past the end
-        while not composed and node.sim_t < sc.duration - 1e-6 and not broke:
-            _spin(ex, 0.02)
-            dead = [n for n, p in procs.items() if p.poll() is not None]
+        while node.sim_t < sc.duration - 1e-6 and not self.broke:
+            _spin(self.ex, 0.02)
+            dead = [n for n, p in self.procs.items() if p.poll() is not None]
             if dead:
-                broke = f'node(s) {dead} exited early (see {out}/<node>.log)'
+                self.broke = f'node(s) {dead} exited early (see {self.out}/<node>.log)'
                 break
-            wall = time.monotonic() - t_wall0
-            if wall > limit:
-                broke = f'wall-clock limit {limit:.0f} s reached at t = {node.sim_t:.1f} s'
+            wall = time.monotonic() - self.t_wall0
+            if wall > self.limit:
+                self.broke = f'wall-clock limit {self.limit:.0f} s reached at t = ' \
+                    f'{node.sim_t:.1f} s'
                 break
-            if not quiet and node.sim_t >= next_report:
+            if not self.quiet and node.sim_t >= next_report:
                 _progress(node, wall)
                 next_report += sc.duration / 10.0
-        run_wall = time.monotonic() - t_run0
-        # drain what is in flight
-        if composed:
+
+    def _drain(self) -> None:
+        """Deliver what is in flight to the recorder."""
+        if self.composed:
             t_end = time.monotonic() + 0.2
             while time.monotonic() < t_end:
-                ex.spin_once(timeout_sec=0.01)
+                self.ex.spin_once(timeout_sec=0.01)
         else:
-            _spin(ex, 0.5)
-    finally:
-        codes = _stop(procs)
-        for f in logs.values():
-            f.close()
-        bag.close()
-        wall = time.monotonic() - t_wall0
-        diag = dict(node.diag)
-        if composed:
-            ex.shutdown(timeout_sec=1.0)
-        for n in reversed(built):
-            n.destroy_node()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+            _spin(self.ex, 0.5)
 
-    run = analysis.read_run(bag_path)
-    summary = analysis.summarize(run)
-    if any(n in sc.nodes for n in CRAFT_NODES):
-        summary.update(craft_figures(bag_path, sc))
-    judge_figures(summary, sc.figure_criteria)
-    sim_diag = next((v for k, v in diag.items() if k.endswith('/simulator')), None)
-    law_node = next((n for n in ('dp_controller', 'autopilot', 'rrd_controller')
-                     if n in effective), None)
-    summary.update({
-        'law': effective[law_node].get('law') if law_node else None,
-        'use_case': sc.use_case or None, 'namespace': ns or None,
-        'seed': sc.seed, 'lockstep': bool(sim_p.get('lockstep')), 'composed': composed,
-        'wall_time_s': round(wall, 2),
-        # simulated seconds per wall second while time ran (start-up excluded)
-        'real_time_factor': round(min(node.sim_t, sc.duration) / run_wall, 2)
-        if run_wall > 0 else None,
-        'lockstep_misses': node.lockstep_misses if node.lockstep_misses is not None
-        else int(sim_diag[2].get('lockstep_misses', -1)) if sim_diag else None,
-        'messages': node.counts, 'exit_codes': codes,
-        'bag': str(out / 'bag') if record_bag else None,
-        'nodes_diagnostics': {k: {'level': v[0], 'message': v[1]} for k, v in diag.items()},
-    })
-    if broke:
-        summary['error'] = broke
-        summary['pass'] = False
-        code = 3
-    elif not summary.get('pass'):
-        code = 1
-    write_outputs(summary, run, sc, out, make_plot)
-    if scratch is not None:
-        scratch.cleanup()
-    if not quiet:
-        report(summary, out)
-    return code, summary
+    def _close(self) -> None:
+        """Stop the node processes (their exit codes kept), close their logs and the bag,
+        keep the wall time and the nodes' last diagnostics, destroy the nodes, shut rclpy
+        down."""
+        self.codes = _stop(self.procs)
+        for f in self.logs.values():
+            f.close()
+        self.bag.close()
+        self.wall = time.monotonic() - self.t_wall0
+        self.diag = dict(self.node.diag)
+        if self.composed:
+            self.ex.shutdown(timeout_sec=1.0)
+        for n in reversed(self.built):
+            n.destroy_node()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+    def summary(self, record_bag: bool) -> tuple[analysis.BagRun, dict]:
+        """The run read back from its bag and its summary: the figures, the criteria judged,
+        and what the run was (law, seed, timing, messages, exit codes, diagnostics).
+
+        Parameters
+        ----------
+        record_bag : bool
+            The bag is kept (its path goes into the summary).
+
+        Returns
+        -------
+        run : analysis.BagRun
+            The run as read from the bag.
+        summary : dict
+            The fields of ``summary.json``.
+        """
+        sc, node, diag, effective = self.sc, self.node, self.diag, self.effective
+        run = analysis.read_run(self.bag_path)
+        summary = analysis.summarize(run)
+        if any(n in sc.nodes for n in CRAFT_NODES):
+            summary.update(craft_figures(self.bag_path, sc))
+        judge_figures(summary, sc.figure_criteria)
+        sim_diag = next((v for k, v in diag.items() if k.endswith('/simulator')), None)
+        law_node = next((n for n in ('dp_controller', 'autopilot', 'rrd_controller')
+                         if n in effective), None)
+        summary.update({
+            'law': effective[law_node].get('law') if law_node else None,
+            'use_case': sc.use_case or None, 'namespace': self.ns or None,
+            'seed': sc.seed, 'lockstep': bool(self.sim_p.get('lockstep')),
+            'composed': self.composed,
+            'wall_time_s': round(self.wall, 2),
+            # simulated seconds per wall second while time ran (start-up excluded)
+            'real_time_factor': round(min(node.sim_t, sc.duration) / self.run_wall, 2)
+            if self.run_wall > 0 else None,
+            'lockstep_misses': node.lockstep_misses if node.lockstep_misses is not None
+            else int(sim_diag[2].get('lockstep_misses', -1)) if sim_diag else None,
+            'messages': node.counts, 'exit_codes': self.codes,
+            'bag': str(self.out / 'bag') if record_bag else None,
+            'nodes_diagnostics': {k: {'level': v[0], 'message': v[1]} for k, v in diag.items()},
+        })
+        return run, summary
+
+    def finish(self, record_bag: bool, make_plot: bool) -> tuple[int, dict]:
+        """Judge the run, write its outputs, remove a scratch bag, print the summary.
+
+        Parameters
+        ----------
+        record_bag : bool
+            The bag is kept.
+        make_plot : bool
+            Write ``dp.png`` besides ``summary.json``.
+
+        Returns
+        -------
+        code : int
+            0 pass, 1 a criterion failed, 3 the run broke.
+        summary : dict
+            The summary written.
+        """
+        run, summary = self.summary(record_bag)
+        code = 0
+        if self.broke:
+            summary['error'] = self.broke
+            summary['pass'] = False
+            code = 3
+        elif not summary.get('pass'):
+            code = 1
+        write_outputs(summary, run, self.sc, self.out, make_plot)
+        if self.scratch is not None:
+            self.scratch.cleanup()
+        if not self.quiet:
+            report(summary, self.out)
+        return code, summary
+
+
+def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
+                 record_bag: bool = True, make_plot: bool = True,
+                 wall_timeout: float | None = None,
+                 composed: bool | None = None, namespace: str = '') -> tuple[int, dict]:
+    """Run a scenario end to end; return (exit code, summary).
+
+    ``composed``: the nodes composed in this process, on the recorder's executor (default:
+    the scenario's ``composed``, else one process per node). ``namespace``: the vessel's
+    namespace ('' for none); its nodes and the runner use ``/<namespace>/clock``.
+
+    The steps (:class:`_ScenarioRun`): the nodes' parameters, the bag, rclpy and the
+    recorder, the nodes started and time run to the duration, everything stopped, the
+    summary from the bag.
+    """
+    composed = sc.composed if composed is None else bool(composed)
+    ns = use_cases.namespace_prefix(namespace)
+    out.mkdir(parents=True, exist_ok=True)
+    # a bad vessel file fails here, before any process starts
+    (load_craft if is_craft_vessel(sc.vessel) else load_vessel)(sc.vessel)
+    # the run's own parameters per node; the use case's file gives the rest
+    params = _node_parameters(sc, overrides)
+    # what each node gets in all (the file's, then the run's own)
+    effective = {n: {**sc.nodes.get(n, {}), **q} for n, q in params.items()}
+    run = _ScenarioRun(sc, out, params, effective, ns, composed, quiet)
+    run.open_bag(record_bag)
+    run.start_ros(wall_timeout)
+    run.play()
+    return run.finish(record_bag, make_plot)
 
 
 def _run_composed(node: Collector, ex: IntraProcess, others: list, built: list, quiet: bool,
