@@ -235,34 +235,79 @@ class GncNode(Node):
         read = stamp_reader(msg_type)
         recv = self._recv
         cell = ['']            # the resolved topic name, known once the subscription is
-        gate = None if (read is None or topic in FUTURE_EXEMPT or raw) else self._future_gate
-
         if raw:
-            if read is None:
-                return super().create_subscription(msg_type, topic, callback, qos_profile,
-                                                   raw=True, **kwargs)
+            return self._raw_subscription(msg_type, topic, callback, qos_profile, read, recv,
+                                          cell, kwargs)
+        gate = None if (read is None or topic in FUTURE_EXEMPT) else self._future_gate
+        on_msg = self._typed_receiver(topic, callback, bound_check(msg_type), read, gate,
+                                      recv, cell)
+        on_bytes = self._byte_receiver(msg_type, topic, on_msg, read, recv, cell)
+        sub = super().create_subscription(msg_type, topic, on_bytes, qos_profile, raw=True,
+                                          **kwargs)
+        sub.typed_callback = on_msg
+        return self._track(sub, cell) if read is not None else sub
 
-            def on_raw(data: bytes) -> None:
-                recv[cell[0]] = header_stamp_ns(data)
-                callback(data)
-            sub = super().create_subscription(msg_type, topic, on_raw, qos_profile, raw=True,
-                                              **kwargs)
-            return self._track(sub, cell)
-        limit = byte_bound(msg_type)
-        bounded = bound_check(msg_type)
+    def _raw_subscription(self, msg_type, topic: str, callback, qos_profile, read, recv: dict,
+                          cell: list, kwargs: dict):
+        """The subscription of :meth:`create_subscription` with ``raw=True``: the bytes
+        handed on unbounded, the stamp of a stamped type read from them for the report.
+
+        Parameters
+        ----------
+        msg_type, topic, callback, qos_profile
+            As :meth:`create_subscription` got them.
+        read : callable or None
+            The type's stamp reader (:func:`stamp_reader`); None for a type without one.
+        recv : dict
+            The newest stamp received per topic (``self._recv``).
+        cell : list
+            One item, the resolved topic name once the subscription exists.
+        kwargs : dict
+            The other keyword arguments of rclpy's ``create_subscription``.
+
+        Returns
+        -------
+        rclpy.subscription.Subscription
+            Tracked (:meth:`_track`) when the type is stamped.
+        """
+        if read is None:
+            return super().create_subscription(msg_type, topic, callback, qos_profile,
+                                               raw=True, **kwargs)
+
+        def on_raw(data: bytes) -> None:
+            recv[cell[0]] = header_stamp_ns(data)
+            callback(data)
+        sub = super().create_subscription(msg_type, topic, on_raw, qos_profile, raw=True,
+                                          **kwargs)
+        return self._track(sub, cell)
+
+    def _typed_receiver(self, topic: str, callback, bounded, read, gate, recv: dict,
+                        cell: list) -> Callable[[Any], None]:
+        """The callback of a deserialized input: its stamp checked against the node's clock
+        (``gate``) and noted, its sequences and strings checked (``bounded``), then the
+        node's ``callback``; a refusal is counted and logged (:meth:`refuse`).
+
+        Parameters
+        ----------
+        topic : str
+            The topic as subscribed.
+        callback : callable
+            The node's callback, called with the message.
+        bounded : callable or None
+            :func:`bound_check` of the type (msg -> reason or None); None: nothing to check.
+        read : callable or None
+            The type's stamp reader; None for a type without a stamp.
+        gate : callable or None
+            (topic, stamp ns) -> reason to refuse a future stamp, or None; None: no check.
+        recv, cell
+            As for :meth:`_raw_subscription`.
+
+        Returns
+        -------
+        callable
+            msg -> None (``sub.typed_callback``, and what the byte callback calls).
+        """
         refuse = self.refuse    # an input over its bound: counted and logged as any refusal
-        cheap = read is not None and topic in CHEAP_DROP_TOPICS
-        previous = [b'', 0]     # the last bytes taken, their stamp (ns)
-        # (/clock is subscribed by rclpy's time source inside Node.__init__, before the
-        # shell's parameters exist; it is not a sensor input)
-        max_rate = self._max_rate if cheap else None
-        if cheap:
-            self._previous_cells.append(previous)
-        drop = self._drop
-        side = topic in SIDE_TOPICS
-        path = read is not None and not side and topic != CLOCK
-        self._has_path = self._has_path or path
-        held = self._held_side
 
         def checked(msg) -> None:
             reason = bounded(msg)
@@ -284,6 +329,47 @@ class GncNode(Node):
                     return refuse(topic, reason)
                 recv[cell[0]] = t_ns
                 deliver(msg)
+        return on_msg
+
+    def _byte_receiver(self, msg_type, topic: str, on_msg: Callable[[Any], None], read,
+                       recv: dict, cell: list) -> Callable[[bytes], None]:
+        """The callback of the serialized input: refused above the byte bound; on a cheap-drop
+        topic (:data:`CHEAP_DROP_TOPICS`) a repeat, a zero stamp or one above the rate
+        dropped unread; a side input (:data:`SIDE_TOPICS`) past its budget held for the next
+        path message (:meth:`_hold`); otherwise deserialized and handed to ``on_msg``.
+
+        Parameters
+        ----------
+        msg_type : type
+            The message type.
+        topic : str
+            The topic as subscribed.
+        on_msg : callable
+            The callback of the deserialized message (:meth:`_typed_receiver`).
+        read : callable or None
+            The type's stamp reader; None for a type without a stamp.
+        recv, cell
+            As for :meth:`_raw_subscription`.
+
+        Returns
+        -------
+        callable
+            bytes -> None, the callback of the raw rclpy subscription.
+        """
+        limit = byte_bound(msg_type)
+        refuse = self.refuse    # an input over its bound: counted and logged as any refusal
+        cheap = read is not None and topic in CHEAP_DROP_TOPICS
+        previous = [b'', 0]     # the last bytes taken, their stamp (ns)
+        # (/clock is subscribed by rclpy's time source inside Node.__init__, before the
+        # shell's parameters exist; it is not a sensor input)
+        max_rate = self._max_rate if cheap else None
+        if cheap:
+            self._previous_cells.append(previous)
+        drop = self._drop
+        side = topic in SIDE_TOPICS
+        path = read is not None and not side and topic != CLOCK
+        self._has_path = self._has_path or path
+        held = self._held_side
 
         def note(data: bytes) -> None:
             """Count a message taken unread in the lockstep report."""
@@ -318,11 +404,7 @@ class GncNode(Node):
                     return self._hold(topic, data, take)
                 self._side_budget -= 1
             take(data)
-
-        sub = super().create_subscription(msg_type, topic, on_bytes, qos_profile, raw=True,
-                                          **kwargs)
-        sub.typed_callback = on_msg
-        return self._track(sub, cell) if read is not None else sub
+        return on_bytes
 
     def _hold(self, topic: str, data: bytes, take: Callable[[bytes], None]) -> None:
         """Hold a side message past the budget (:data:`SIDE_TOPICS`) for the next path
