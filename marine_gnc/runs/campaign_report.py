@@ -237,105 +237,223 @@ def worst_cases(ran: list[dict], n: int = N_WORST, key: str = RANK_BY) -> list[d
     return sorted(finite, key=lambda r: (-_num(r.get(key)), _num(r.get('case'))))[:n]
 
 
-def report_markdown(rows: list[dict], name: str = 'campaign',
-                    params: Iterable[str] | None = None,
-                    figures: dict[str, str] | None = None) -> str:
-    """The text of ``report.md``; ``figures`` maps a section to the PNG file name."""
-    figures = figures or {}
-    params = list(params) if params is not None else parameter_keys(rows)
-    ran = [r for r in rows if not _raised(r)]
-    raised = [r for r in rows if _raised(r)]
+def _header_lines(rows: list[dict], ran: list[dict], raised: list[dict],
+                  params: list[str]) -> list[str]:
+    """The counts, the case wall time and the swept parameters (``rows`` not empty).
+
+    Parameters
+    ----------
+    rows : list of dict
+        Every case of the results table.
+    ran, raised : list of dict
+        The cases that ran, and those that raised.
+    params : list of str
+        The swept parameters.
+
+    Returns
+    -------
+    list of str
+        Lines of ``report.md``.
+    """
     n_pass = sum(1 for r in rows if passed(r))
-    lines = [f'# Campaign report: {name}', '']
-    if not rows:
-        return '\n'.join(lines + ['No cases in the results table: nothing to report.', ''])
     wall = [_num(r.get('wall_s')) for r in rows]
     wall = [w for w in wall if math.isfinite(w)]
-    lines += [f'{len(rows)} cases: {n_pass} pass, {len(ran) - n_pass} fail, '
-              f'{len(raised)} raised; pass rate {_pct(n_pass / len(rows))} '
-              '(a case that raised counts as not passing).']
+    lines = [f'{len(rows)} cases: {n_pass} pass, {len(ran) - n_pass} fail, '
+             f'{len(raised)} raised; pass rate {_pct(n_pass / len(rows))} '
+             '(a case that raised counts as not passing).']
     if wall:
         lines += [f'Case wall time: {sum(wall):.1f} s in all, {sum(wall) / len(wall):.2f} s '
                   f'mean, {max(wall):.2f} s max (summed over the workers).']
     lines += ['', f'Swept parameters: {", ".join(f"`{p}`" for p in params) or "none"}.', '']
+    return lines
 
-    lines += ['## Distributions', '']
+
+def _distribution_lines(rows: list[dict], ran: list[dict], figures: dict[str, str]) -> list[str]:
+    """``## Distributions``: min, median, p95 and max of the main figures over the cases
+    that ran, and the histogram.
+
+    Parameters
+    ----------
+    rows, ran : list of dict
+        Every case, and the cases that ran.
+    figures : dict of str to str
+        The PNG file name per section (``distributions`` when the histogram was drawn).
+
+    Returns
+    -------
+    list of str
+        Lines of ``report.md``.
+    """
+    lines = ['## Distributions', '']
     if not ran:
-        lines += [f'No case ran: all {len(rows)} raised (see below), so there are no '
-                  'figures to plot.', '']
+        return lines + [f'No case ran: all {len(rows)} raised (see below), so there are no '
+                        'figures to plot.', '']
+    lines += [f'Over the {len(ran)} cases that ran (NaN figures, from runs too short '
+              'for the window, left out).', '',
+              '| figure | cases | NaN | min | median | p95 | max |',
+              '|---|---|---|---|---|---|---|']
+    for key, _ in MAIN_FIGURES:
+        vals = [_num(r.get(key)) for r in ran]
+        fin = [v for v in vals if math.isfinite(v)]
+        stats = _stats(fin) if fin else ' | '.join(['n/a'] * 4)
+        lines.append(f'| `{key}` | {len(fin)} | {len(vals) - len(fin)} | {stats} |')
+    lines.append('')
+    if 'distributions' in figures:
+        lines += [f'![distributions]({figures["distributions"]})', '']
     else:
-        lines += [f'Over the {len(ran)} cases that ran (NaN figures, from runs too short '
-                  'for the window, left out).', '',
-                  '| figure | cases | NaN | min | median | p95 | max |',
-                  '|---|---|---|---|---|---|---|']
-        for key, _ in MAIN_FIGURES:
-            vals = [_num(r.get(key)) for r in ran]
-            fin = [v for v in vals if math.isfinite(v)]
-            stats = _stats(fin) if fin else ' | '.join(['n/a'] * 4)
-            lines.append(f'| `{key}` | {len(fin)} | {len(vals) - len(fin)} | {stats} |')
-        lines.append('')
-        if 'distributions' in figures:
-            lines += [f'![distributions]({figures["distributions"]})', '']
-        else:
-            lines += ['Every figure is NaN: no histogram.', '']
+        lines += ['Every figure is NaN: no histogram.', '']
+    return lines
 
-    lines += ['## Worst cases', '']
+
+def _case_table(cases: list[dict], cols: list[str]) -> list[str]:
+    """A markdown table of ``cases``, one row each, the columns ``cols`` (dotted names as
+    code), and the blank line after it."""
+    lines = ['| ' + ' | '.join(f'`{c}`' if '.' in c else c for c in cols) + ' |',
+             '|' + '---|' * len(cols)]
+    for r in cases:
+        lines.append('| ' + ' | '.join(_cell(_fmt(r.get(c, ''))) for c in cols) + ' |')
+    lines.append('')
+    return lines
+
+
+def _worst_lines(ran: list[dict], params: list[str]) -> list[str]:
+    """``## Worst cases``: the :data:`N_WORST` cases that ran with the largest
+    :data:`RANK_BY`, with their parameters.
+
+    Parameters
+    ----------
+    ran : list of dict
+        The cases that ran.
+    params : list of str
+        The swept parameters (columns of the table).
+
+    Returns
+    -------
+    list of str
+        Lines of ``report.md``.
+    """
+    lines = ['## Worst cases', '']
     worst = worst_cases(ran)
     n_nan = sum(1 for r in ran if not math.isfinite(_num(r.get(RANK_BY))))
     if not worst:
-        lines += [f'No case that ran has a finite `{RANK_BY}`: no ranking.', '']
-    else:
-        lines += [f'The {len(worst)} worst by `{RANK_BY}` (largest first)'
-                  + (f'; {n_nan} cases with a NaN figure left out.' if n_nan else '.'), '']
-        cols = ['case'] + params + [RANK_BY, 'dp.heading_error_p95_deg', 'pass']
-        lines += ['| ' + ' | '.join(f'`{c}`' if '.' in c else c for c in cols) + ' |',
-                  '|' + '---|' * len(cols)]
-        for r in worst:
-            lines.append('| ' + ' | '.join(_cell(_fmt(r.get(c, ''))) for c in cols) + ' |')
-        lines.append('')
+        return lines + [f'No case that ran has a finite `{RANK_BY}`: no ranking.', '']
+    lines += [f'The {len(worst)} worst by `{RANK_BY}` (largest first)'
+              + (f'; {n_nan} cases with a NaN figure left out.' if n_nan else '.'), '']
+    cols = ['case'] + params + [RANK_BY, 'dp.heading_error_p95_deg', 'pass']
+    return lines + _case_table(worst, cols)
 
-    lines += ['## Pass rate per parameter', '']
+
+def _pass_rate_lines(rows: list[dict], params: list[str],
+                     figures: dict[str, str]) -> list[str]:
+    """``## Pass rate per parameter``: cases, passed, raised and the rate per value (or
+    value range) of each swept parameter, and the bar charts.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Every case.
+    params : list of str
+        The swept parameters.
+    figures : dict of str to str
+        The PNG file name per section (``pass_rate`` when the bar charts were drawn).
+
+    Returns
+    -------
+    list of str
+        Lines of ``report.md``.
+    """
+    lines = ['## Pass rate per parameter', '']
     rates = {p: pass_rates(rows, p) for p in params}
     if not params:
-        lines += ['No swept parameter.', '']
-    else:
-        if 'pass_rate' in figures:
-            lines += [f'![pass rate]({figures["pass_rate"]})', '']
-        lines += ['| parameter | value | cases | passed | raised | pass rate |',
-                  '|---|---|---|---|---|---|']
-        for p, groups in rates.items():
-            for g in groups:
-                lines.append(f'| `{p}` | {_cell(g["value"])} | {g["cases"]} | '
-                             f'{g["passed"]} | {g["raised"]} | {_pct(g["rate"])} |')
-        lines.append('')
-        binned = [p for p in params if is_binned([r[p] for r in rows if p in r])]
-        if binned:
-            lines += [f'{", ".join(f"`{p}`" for p in binned)}: more than {MAX_LEVELS} '
-                      f'distinct values (a Monte Carlo draw), shown in {N_BINS} equal-width '
-                      'ranges.', '']
+        return lines + ['No swept parameter.', '']
+    if 'pass_rate' in figures:
+        lines += [f'![pass rate]({figures["pass_rate"]})', '']
+    lines += ['| parameter | value | cases | passed | raised | pass rate |',
+              '|---|---|---|---|---|---|']
+    for p, groups in rates.items():
+        for g in groups:
+            lines.append(f'| `{p}` | {_cell(g["value"])} | {g["cases"]} | '
+                         f'{g["passed"]} | {g["raised"]} | {_pct(g["rate"])} |')
+    lines.append('')
+    binned = [p for p in params if is_binned([r[p] for r in rows if p in r])]
+    if binned:
+        lines += [f'{", ".join(f"`{p}`" for p in binned)}: more than {MAX_LEVELS} '
+                  f'distinct values (a Monte Carlo draw), shown in {N_BINS} equal-width '
+                  'ranges.', '']
+    return lines
 
+
+def _failed_criteria_lines(ran: list[dict]) -> list[str]:
+    """``## Failed criteria``: how many of the cases that ran failed each criterion, most
+    first; no lines when none failed.
+
+    Parameters
+    ----------
+    ran : list of dict
+        The cases that ran.
+
+    Returns
+    -------
+    list of str
+        Lines of ``report.md``.
+    """
     crit: dict[str, int] = {}
     for r in ran:
         for k, v in r.items():
             if k.startswith('criteria.') and k.endswith('.pass') and not _truthy(v):
                 c = k[len('criteria.'):-len('.pass')]
                 crit[c] = crit.get(c, 0) + 1
-    if crit:
-        lines += ['## Failed criteria', '', '| criterion | cases failing |', '|---|---|']
-        for c, k in sorted(crit.items(), key=lambda kv: (-kv[1], kv[0])):
-            lines.append(f'| `{c}` | {k} of {len(ran)} |')
-        lines.append('')
+    if not crit:
+        return []
+    lines = ['## Failed criteria', '', '| criterion | cases failing |', '|---|---|']
+    for c, k in sorted(crit.items(), key=lambda kv: (-kv[1], kv[0])):
+        lines.append(f'| `{c}` | {k} of {len(ran)} |')
+    lines.append('')
+    return lines
 
-    lines += ['## Cases that raised', '']
+
+def _raised_lines(raised: list[dict], params: list[str]) -> list[str]:
+    """``## Cases that raised``: each with its parameters and error.
+
+    Parameters
+    ----------
+    raised : list of dict
+        The cases that raised.
+    params : list of str
+        The swept parameters (columns of the table).
+
+    Returns
+    -------
+    list of str
+        Lines of ``report.md``.
+    """
+    lines = ['## Cases that raised', '']
     if not raised:
-        lines += ['None.', '']
-    else:
-        cols = ['case'] + params + ['error']
-        lines += ['| ' + ' | '.join(f'`{c}`' if '.' in c else c for c in cols) + ' |',
-                  '|' + '---|' * len(cols)]
-        for r in raised:
-            lines.append('| ' + ' | '.join(_cell(_fmt(r.get(c, ''))) for c in cols) + ' |')
-        lines.append('')
+        return lines + ['None.', '']
+    return lines + _case_table(raised, ['case'] + params + ['error'])
+
+
+def report_markdown(rows: list[dict], name: str = 'campaign',
+                    params: Iterable[str] | None = None,
+                    figures: dict[str, str] | None = None) -> str:
+    """The text of ``report.md``; ``figures`` maps a section to the PNG file name.
+
+    Its sections, in order: the counts, the distributions, the worst cases, the pass rate
+    per parameter, the failed criteria (when any failed), the cases that raised.
+    """
+    figures = figures or {}
+    params = list(params) if params is not None else parameter_keys(rows)
+    ran = [r for r in rows if not _raised(r)]
+    raised = [r for r in rows if _raised(r)]
+    lines = [f'# Campaign report: {name}', '']
+    if not rows:
+        return '\n'.join(lines + ['No cases in the results table: nothing to report.', ''])
+    lines += _header_lines(rows, ran, raised, params)
+    lines += _distribution_lines(rows, ran, figures)
+    lines += _worst_lines(ran, params)
+    lines += _pass_rate_lines(rows, params, figures)
+    lines += _failed_criteria_lines(ran)
+    lines += _raised_lines(raised, params)
     return '\n'.join(lines)
 
 
