@@ -311,22 +311,21 @@ def _crit(summary: dict, name: str, value: float, limit: float, smaller: bool = 
     summary['criteria'][name] = {'value': value, 'limit': limit, 'pass': ok}
 
 
-def evaluate(sc: Scenario, rec: Record, layout, wave_period: float,
-             dropout: tuple[float, float] | None) -> dict:
-    """Compute the run's figures and check them against the scenario's criteria.
+def _dp_figures(out: dict, sc, a: dict, crit: dict) -> None:
+    """Station-keeping figures: the ground truth's position and heading errors against the
+    setpoint in the evaluation window (``out['dp']``), and their criteria.
 
-    Position figures use the ground-truth LF motion against the commanded setpoint, observer
-    figures the estimate against ground truth at equal stamps. ``sc`` is a Scenario or
-    anything with its ``name``, ``duration``, ``criteria`` and ``setpoint_at`` (the
-    :class:`marine_gnc.runs.analysis.RunInfo` stored in a bag).
+    Parameters
+    ----------
+    out : dict
+        The summary being built; gets ``dp`` and its ``criteria`` entries.
+    sc : Scenario or RunInfo
+        The run (``duration``, ``setpoint_at``).
+    a : dict
+        The run's series as arrays (:meth:`Record.arrays`), ground truth not empty.
+    crit : dict
+        The run's criteria (``window``, ``position_error_p95``, ``heading_error_p95``).
     """
-    a = rec.arrays()
-    out: dict = {'scenario': sc.name, 'duration': sc.duration, 'criteria': {}}
-    crit = sc.criteria
-    if a['gt_t'].size == 0:
-        out['pass'] = False
-        out['error'] = 'no ground truth received'
-        return out
     sp = sc.setpoint_at(a['gt_t'], np.zeros(3))
     win = crit.get('window', [sc.duration - 200.0, sc.duration])
     m = metrics.window_mask(a['gt_t'], *win)
@@ -345,69 +344,173 @@ def evaluate(sc: Scenario, rec: Record, layout, wave_period: float,
         _crit(out, 'heading_error_p95', metrics.percentile(he[m], 95),
               crit['heading_error_p95'])
 
+
+def _observer_figures(sc, a: dict, crit: dict, wave_period: float,
+                      dropout: tuple[float, float] | None) -> dict:
+    """The observer's estimate against ground truth at equal stamps: RMS errors after
+    ``observer_start`` outside the GNSS dropout and its reconvergence, the errors in and
+    after the dropout, and the wave-frequency power ratios (:func:`_wf_power_ratios`).
+
+    Parameters
+    ----------
+    sc : Scenario or RunInfo
+        The run (``duration``).
+    a : dict
+        The run's series as arrays, estimates not empty.
+    crit : dict
+        The run's criteria (``observer_start``, ``reconverge_time``).
+    wave_period : float
+        Peak period of the waves (s).
+    dropout : tuple of float, optional
+        The GNSS dropout (start, end) in s, or None.
+
+    Returns
+    -------
+    dict
+        ``summary['observer']``.
+    """
+    common, i_gt, i_est = np.intersect1d(np.round(a['gt_t'], 6), np.round(a['est_t'], 6),
+                                         return_indices=True)
+    gt, est = a['gt_eta'][i_gt], a['est_eta'][i_est]
+    epos = metrics.position_error(est, gt)
+    ehead = metrics.heading_error(est, gt)
+    start = crit.get('observer_start', 60.0)
+    ok = common >= start
+    if dropout is not None:
+        settle = dropout[1] + crit.get('reconverge_time', 60.0)
+        ok &= ~((common >= dropout[0]) & (common < settle))
+    obs = {'position_rms': metrics.rms(epos[ok]),
+           'heading_rms_deg': math.degrees(metrics.rms(ehead[ok])),
+           'samples': int(ok.sum())}
+    if dropout is not None:
+        d = (common >= dropout[0]) & (common < dropout[1])
+        rt = crit.get('reconverge_time', 60.0)
+        after = (common >= dropout[1] + rt) & (common < dropout[1] + rt + 60.0)
+        obs['dropout'] = list(dropout)
+        obs['dropout_max_error'] = float(epos[d].max()) if d.any() else math.nan
+        obs['after_dropout_max_error'] = float(epos[after].max()) if after.any() \
+            else math.nan
+    obs['wf_power_ratio'] = _wf_power_ratios(sc, a, start, wave_period, dropout)
+    return obs
+
+
+def _wf_power_ratios(sc, a: dict, start: float, wave_period: float,
+                     dropout: tuple[float, float] | None) -> dict:
+    """WF filtering: the estimate's power near the wave peak against the measurement's,
+    North and East from the GNSS fixes (outside the dropout), heading from the IMU, from
+    ``start`` to the end of the run (each only with more than 64 samples).
+
+    Parameters
+    ----------
+    sc : Scenario or RunInfo
+        The run (``duration``).
+    a : dict
+        The run's series as arrays.
+    start : float
+        Start of the steady part (s): the criteria's ``observer_start``.
+    wave_period : float
+        Peak period of the waves (s).
+    dropout : tuple of float, optional
+        The GNSS dropout (start, end) in s, or None.
+
+    Returns
+    -------
+    dict
+        ``{'north': ratio, 'east': ratio, 'heading': ratio}``, those with enough samples.
+    """
+    w0 = 2.0 * math.pi / wave_period
+    ratios = {}
+    steady = metrics.window_mask(a['gnss_t'], start, sc.duration)
+    if dropout is not None:
+        steady &= ~((a['gnss_t'] >= dropout[0]) & (a['gnss_t'] < dropout[1]))
+    if steady.sum() > 64:
+        tg = a['gnss_t'][steady]
+        fs = 1.0 / float(np.median(np.diff(tg)))
+        for k, axis in enumerate(('north', 'east')):
+            est_k = np.interp(tg, a['est_t'], a['est_eta'][:, k])
+            ratios[axis] = metrics.wf_power_ratio(est_k, a['gnss_ne'][steady][:, k], fs, w0)
+    hs = metrics.window_mask(a['imu_t'], start, sc.duration)
+    if hs.sum() > 64:
+        ti = a['imu_t'][hs]
+        fs = 1.0 / float(np.median(np.diff(ti)))
+        meas = np.unwrap(a['imu_psi'][hs])
+        est_h = np.interp(ti, a['est_t'], np.unwrap(a['est_eta'][:, 2]))
+        ratios['heading'] = metrics.wf_power_ratio(est_h, meas, fs, w0)
+    return ratios
+
+
+def _observer_criteria(out: dict, crit: dict, dropout: tuple[float, float] | None) -> None:
+    """Judge the observer figures (``out['observer']``) against the criteria given.
+
+    Parameters
+    ----------
+    out : dict
+        The summary being built; gets the ``criteria`` entries.
+    crit : dict
+        The run's criteria.
+    dropout : tuple of float, optional
+        The GNSS dropout (start, end) in s, or None (no dropout criteria then).
+    """
+    obs = out['observer']
+    ratios = obs['wf_power_ratio']
+    if 'observer_position_rms' in crit:
+        _crit(out, 'observer_position_rms', obs['position_rms'],
+              crit['observer_position_rms'])
+    if 'observer_heading_rms' in crit:
+        _crit(out, 'observer_heading_rms', math.radians(obs['heading_rms_deg']),
+              crit['observer_heading_rms'])
+    if 'wf_power_ratio' in crit and ratios:
+        _crit(out, 'wf_power_ratio', max(ratios.values()), crit['wf_power_ratio'])
+    if dropout is not None and 'dropout_max_error' in crit:
+        _crit(out, 'dropout_max_error', obs['dropout_max_error'], crit['dropout_max_error'])
+        _crit(out, 'after_dropout_max_error', obs['after_dropout_max_error'], 1.0)
+
+
+def _actuator_figures(out: dict, a: dict, layout, crit: dict) -> None:
+    """Actuator limit violations of the commands (``out['actuators']``) and their criterion.
+
+    Parameters
+    ----------
+    out : dict
+        The summary being built.
+    a : dict
+        The run's series as arrays, commands not empty.
+    layout : ThrusterLayout
+        The vessel's thrusters (limits).
+    crit : dict
+        The run's criteria (``actuator_limit_violations``).
+    """
+    lim = metrics.limits_violations(a['cmd_thrust'], a['cmd_angle'], a['cmd_t'], layout)
+    out['actuators'] = lim
+    if 'actuator_limit_violations' in crit:
+        total = lim['magnitude'] + lim['rate'] + lim['slew']
+        _crit(out, 'actuator_limit_violations', float(total),
+              crit['actuator_limit_violations'] + 0.5)
+
+
+def evaluate(sc: Scenario, rec: Record, layout, wave_period: float,
+             dropout: tuple[float, float] | None) -> dict:
+    """Compute the run's figures and check them against the scenario's criteria.
+
+    Position figures use the ground-truth LF motion against the commanded setpoint, observer
+    figures the estimate against ground truth at equal stamps. ``sc`` is a Scenario or
+    anything with its ``name``, ``duration``, ``criteria`` and ``setpoint_at`` (the
+    :class:`marine_gnc.runs.analysis.RunInfo` stored in a bag).
+    """
+    a = rec.arrays()
+    out: dict = {'scenario': sc.name, 'duration': sc.duration, 'criteria': {}}
+    crit = sc.criteria
+    if a['gt_t'].size == 0:
+        out['pass'] = False
+        out['error'] = 'no ground truth received'
+        return out
+    _dp_figures(out, sc, a, crit)
     # Observer against ground truth at equal stamps.
     if a['est_t'].size:
-        common, i_gt, i_est = np.intersect1d(np.round(a['gt_t'], 6), np.round(a['est_t'], 6),
-                                             return_indices=True)
-        gt, est = a['gt_eta'][i_gt], a['est_eta'][i_est]
-        epos = metrics.position_error(est, gt)
-        ehead = metrics.heading_error(est, gt)
-        start = crit.get('observer_start', 60.0)
-        ok = common >= start
-        if dropout is not None:
-            settle = dropout[1] + crit.get('reconverge_time', 60.0)
-            ok &= ~((common >= dropout[0]) & (common < settle))
-        obs = {'position_rms': metrics.rms(epos[ok]),
-               'heading_rms_deg': math.degrees(metrics.rms(ehead[ok])),
-               'samples': int(ok.sum())}
-        if dropout is not None:
-            d = (common >= dropout[0]) & (common < dropout[1])
-            rt = crit.get('reconverge_time', 60.0)
-            after = (common >= dropout[1] + rt) & (common < dropout[1] + rt + 60.0)
-            obs['dropout'] = list(dropout)
-            obs['dropout_max_error'] = float(epos[d].max()) if d.any() else math.nan
-            obs['after_dropout_max_error'] = float(epos[after].max()) if after.any() \
-                else math.nan
-        # WF filtering: the estimate's power near the wave peak against the measurement's.
-        w0 = 2.0 * math.pi / wave_period
-        ratios = {}
-        steady = metrics.window_mask(a['gnss_t'], start, sc.duration)
-        if dropout is not None:
-            steady &= ~((a['gnss_t'] >= dropout[0]) & (a['gnss_t'] < dropout[1]))
-        if steady.sum() > 64:
-            tg = a['gnss_t'][steady]
-            fs = 1.0 / float(np.median(np.diff(tg)))
-            for k, axis in enumerate(('north', 'east')):
-                est_k = np.interp(tg, a['est_t'], a['est_eta'][:, k])
-                ratios[axis] = metrics.wf_power_ratio(est_k, a['gnss_ne'][steady][:, k], fs, w0)
-        hs = metrics.window_mask(a['imu_t'], start, sc.duration)
-        if hs.sum() > 64:
-            ti = a['imu_t'][hs]
-            fs = 1.0 / float(np.median(np.diff(ti)))
-            meas = np.unwrap(a['imu_psi'][hs])
-            est_h = np.interp(ti, a['est_t'], np.unwrap(a['est_eta'][:, 2]))
-            ratios['heading'] = metrics.wf_power_ratio(est_h, meas, fs, w0)
-        obs['wf_power_ratio'] = ratios
-        out['observer'] = obs
-        if 'observer_position_rms' in crit:
-            _crit(out, 'observer_position_rms', obs['position_rms'],
-                  crit['observer_position_rms'])
-        if 'observer_heading_rms' in crit:
-            _crit(out, 'observer_heading_rms', math.radians(obs['heading_rms_deg']),
-                  crit['observer_heading_rms'])
-        if 'wf_power_ratio' in crit and ratios:
-            _crit(out, 'wf_power_ratio', max(ratios.values()), crit['wf_power_ratio'])
-        if dropout is not None and 'dropout_max_error' in crit:
-            _crit(out, 'dropout_max_error', obs['dropout_max_error'], crit['dropout_max_error'])
-            _crit(out, 'after_dropout_max_error', obs['after_dropout_max_error'], 1.0)
-
+        out['observer'] = _observer_figures(sc, a, crit, wave_period, dropout)
+        _observer_criteria(out, crit, dropout)
     if a['cmd_t'].size:
-        lim = metrics.limits_violations(a['cmd_thrust'], a['cmd_angle'], a['cmd_t'], layout)
-        out['actuators'] = lim
-        if 'actuator_limit_violations' in crit:
-            total = lim['magnitude'] + lim['rate'] + lim['slew']
-            _crit(out, 'actuator_limit_violations', float(total),
-                  crit['actuator_limit_violations'] + 0.5)
+        _actuator_figures(out, a, layout, crit)
     out['pass'] = bool(out['criteria']) and all(c['pass'] for c in out['criteria'].values())
     return out
 
