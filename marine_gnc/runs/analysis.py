@@ -309,101 +309,190 @@ def verdict(run: BagRun, summary: dict) -> str:
     return 'PASS' if summary.get('pass') else 'FAIL'
 
 
+def _vessel_layout(name: str) -> tuple:
+    """The thruster layout and GNSS antenna position of vessel ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The run's vessel (a vessel or craft file name).
+
+    Returns
+    -------
+    layout : ThrusterLayout or None
+        None for a craft file (rudder ship, AUV): not a thruster vessel.
+    antenna : numpy.ndarray
+        The antenna's position in BODY (m); zeros for a craft.
+    """
+    from marine_gnc.models.vessel import load_vessel
+    try:
+        vessel = load_vessel(name)
+        layout, antenna = vessel.layout, vessel.gnss_antenna
+    except Exception:   # a craft file (rudder ship, AUV) is not a thruster vessel
+        layout, antenna = None, np.zeros(3)
+    return layout, antenna
+
+
+class _RunSeries:
+    """The series :func:`run_from_messages` collects, one message at a time (:meth:`add`),
+    and the :class:`BagRun` made of them (:meth:`bag_run`).
+
+    Parameters
+    ----------
+    info : RunInfo
+        The run (``duration``: later messages are left out; ``datum`` of the fixes).
+    layout : ThrusterLayout or None
+        The vessel's thrusters (None: a craft, no thrust commands recorded).
+    """
+
+    def __init__(self, info: RunInfo, layout):
+        self.info, self.layout = info, layout
+        self.actuators: dict = {}
+        self.roll: list = []
+        self.rec = Record()
+        self.counts: dict = {}
+        self.series: dict = {}
+        self.gnss: list = []
+        self.t_last = 0.0
+        self.t_first = math.inf
+
+    def add(self, topic: str, t_ns: int, m) -> None:
+        """Take one message (stamped after the duration: left out; one whose fields do not
+        convert: counted, not used).
+
+        Parameters
+        ----------
+        topic : str
+            Its topic (a leading ``/`` dropped).
+        t_ns : int
+            Its bag time (ns), the time of a message without a header.
+        m : object
+            The message, or any object with its fields.
+        """
+        topic = topic.lstrip('/')
+        t = _stamp(m) if hasattr(m, 'header') else t_ns * 1e-9
+        if t > self.info.duration + 1e-6:
+            return
+        self.t_last = max(self.t_last, t)
+        self.t_first = min(self.t_first, t)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        try:
+            self._file(topic, t, m)
+        except (ValueError, AttributeError):
+            return
+
+    def _file(self, topic: str, t: float, m) -> None:
+        """Put message ``m`` of time ``t`` (s) into the series of its topic."""
+        rec = self.rec
+        if topic == GT_ODOM:
+            eta = odom_eta(m)
+            rec.gt_t.append(t)
+            rec.gt_eta.append(eta)
+        elif topic == STATE_ODOM:
+            eta = odom_eta(m)
+            rec.est_t.append(t)
+            rec.est_eta.append(eta)
+        elif topic == GNSS:
+            self.gnss.append((t, navsat_ne(m, *self.info.datum)))
+        elif topic == IMU:
+            q = m.orientation
+            phi, _, psi = quat_to_euler(q.x, q.y, q.z, q.w)
+            rec.imu_t.append(t)
+            rec.imu_psi.append(psi)
+            self.roll.append((t, phi, m.angular_velocity.x, m.linear_acceleration.z))
+        elif topic == ACTUATOR_COMMAND:
+            self._file_command(t, m)
+        elif topic == WAYPOINTS:
+            self.series[WAYPOINTS] = np.array([[p.pose.position.x, p.pose.position.y]
+                                               for p in m.poses])
+        else:
+            self.series.setdefault(topic, ([], []))
+            self.series[topic][0].append(t)
+            self.series[topic][1].append(float(m.data))
+
+    def _file_command(self, t: float, m) -> None:
+        """An ``actuators/command``: every actuator's angle (position) by name, and the
+        thrust and angle per thruster of the vessel (when it names one of them)."""
+        layout, rec, actuators = self.layout, self.rec, self.actuators
+        for k, name in enumerate(m.name):
+            if len(m.position) == len(m.name):
+                actuators.setdefault(name, ([], []))
+                actuators[name][0].append(t)
+                actuators[name][1].append(m.position[k])
+        if layout is None or not set(m.name) & set(layout.names):
+            return      # not this vessel's thrusters (a rudder ship, say)
+        th = np.zeros(layout.n)
+        an = np.zeros(layout.n)
+        for k, name in enumerate(m.name):
+            try:
+                i = layout.index(name)
+            except KeyError:
+                continue
+            th[i] = m.effort[k] if len(m.effort) == len(m.name) else 0.0
+            an[i] = m.position[k] if len(m.position) == len(m.name) else 0.0
+        rec.cmd_t.append(t)
+        rec.cmd_thrust.append(th)
+        rec.cmd_angle.append(an)
+
+    def _gnss_at_co(self, antenna: np.ndarray) -> None:
+        """The GNSS fixes into the record, the antenna moved to the CO.
+
+        Parameters
+        ----------
+        antenna : numpy.ndarray
+            The antenna's position in BODY (m).
+        """
+        rec = self.rec
+        # The GNSS antenna moved to the CO with the last measured heading at or before the
+        # fix, so measurement and estimate describe the same point (y = eta + eta_w + noise).
+        # Keyed by stamp, not arrival, so the figure does not depend on message order.
+        order = np.argsort(rec.imu_t, kind='stable')
+        imu_t = np.asarray(rec.imu_t)[order]
+        for t, ne in self.gnss:
+            k = int(np.searchsorted(imu_t, t, side='right')) - 1
+            psi = rec.imu_psi[order[k]] if k >= 0 else 0.0
+            rec.gnss_t.append(t)
+            rec.gnss_ne.append(ne - Rz(psi)[:2, :2] @ antenna[:2])
+
+    def bag_run(self, antenna: np.ndarray) -> BagRun:
+        """The run of the messages taken (an unknown duration becomes the last stamp).
+
+        Parameters
+        ----------
+        antenna : numpy.ndarray
+            The antenna's position in BODY (m), for the fixes.
+
+        Returns
+        -------
+        BagRun
+            Its ``layout`` set; the extra series as arrays.
+        """
+        self._gnss_at_co(antenna)
+        info, series = self.info, self.series
+        if not math.isfinite(info.duration):
+            info.duration = self.t_last
+        series['actuator_angles'] = {k: (np.asarray(v[0]), np.asarray(v[1]))
+                                     for k, v in self.actuators.items()}
+        if self.roll:
+            series['roll'] = np.asarray(self.roll)      # rows t, phi, p, a_z
+        for k, v in list(series.items()):
+            if isinstance(v, tuple):
+                series[k] = (np.asarray(v[0]), np.asarray(v[1]))
+        run = BagRun(info, self.rec, self.counts, {}, {}, series,
+                     t_first=self.t_first if math.isfinite(self.t_first) else math.nan)
+        run.layout = self.layout
+        return run
+
+
 def run_from_messages(info: RunInfo, messages) -> BagRun:
     """A :class:`BagRun` from (topic, t_ns, message) triples in bag order: a bag's, or the
     message views of an in-process run (:meth:`marine_gnc.runs.dp_stack.Trace.messages`);
     any object with the messages' fields will do."""
-    from marine_gnc.models.vessel import load_vessel
-    try:
-        vessel = load_vessel(info.vessel)
-        layout, antenna = vessel.layout, vessel.gnss_antenna
-    except Exception:   # a craft file (rudder ship, AUV) is not a thruster vessel
-        layout, antenna = None, np.zeros(3)
-    actuators: dict = {}
-    roll: list = []
-    rec = Record()
-    counts: dict = {}
-    series: dict = {}
-    gnss = []
-    t_last = 0.0
-    t_first = math.inf
+    layout, antenna = _vessel_layout(info.vessel)
+    series = _RunSeries(info, layout)
     for topic, t_ns, m in messages:
-        topic = topic.lstrip('/')
-        t = _stamp(m) if hasattr(m, 'header') else t_ns * 1e-9
-        if t > info.duration + 1e-6:
-            continue
-        t_last = max(t_last, t)
-        t_first = min(t_first, t)
-        counts[topic] = counts.get(topic, 0) + 1
-        try:
-            if topic == GT_ODOM:
-                eta = odom_eta(m)
-                rec.gt_t.append(t)
-                rec.gt_eta.append(eta)
-            elif topic == STATE_ODOM:
-                eta = odom_eta(m)
-                rec.est_t.append(t)
-                rec.est_eta.append(eta)
-            elif topic == GNSS:
-                gnss.append((t, navsat_ne(m, *info.datum)))
-            elif topic == IMU:
-                q = m.orientation
-                phi, _, psi = quat_to_euler(q.x, q.y, q.z, q.w)
-                rec.imu_t.append(t)
-                rec.imu_psi.append(psi)
-                roll.append((t, phi, m.angular_velocity.x, m.linear_acceleration.z))
-            elif topic == ACTUATOR_COMMAND:
-                for k, name in enumerate(m.name):
-                    if len(m.position) == len(m.name):
-                        actuators.setdefault(name, ([], []))
-                        actuators[name][0].append(t)
-                        actuators[name][1].append(m.position[k])
-                if layout is None or not set(m.name) & set(layout.names):
-                    continue    # not this vessel's thrusters (a rudder ship, say)
-                th = np.zeros(layout.n)
-                an = np.zeros(layout.n)
-                for k, name in enumerate(m.name):
-                    try:
-                        i = layout.index(name)
-                    except KeyError:
-                        continue
-                    th[i] = m.effort[k] if len(m.effort) == len(m.name) else 0.0
-                    an[i] = m.position[k] if len(m.position) == len(m.name) else 0.0
-                rec.cmd_t.append(t)
-                rec.cmd_thrust.append(th)
-                rec.cmd_angle.append(an)
-            elif topic == WAYPOINTS:
-                series[WAYPOINTS] = np.array([[p.pose.position.x, p.pose.position.y]
-                                              for p in m.poses])
-            else:
-                series.setdefault(topic, ([], []))
-                series[topic][0].append(t)
-                series[topic][1].append(float(m.data))
-        except (ValueError, AttributeError):
-            continue
-    # The GNSS antenna moved to the CO with the last measured heading at or before the
-    # fix, so measurement and estimate describe the same point (y = eta + eta_w + noise).
-    # Keyed by stamp, not arrival, so the figure does not depend on message order.
-    order = np.argsort(rec.imu_t, kind='stable')
-    imu_t = np.asarray(rec.imu_t)[order]
-    for t, ne in gnss:
-        k = int(np.searchsorted(imu_t, t, side='right')) - 1
-        psi = rec.imu_psi[order[k]] if k >= 0 else 0.0
-        rec.gnss_t.append(t)
-        rec.gnss_ne.append(ne - Rz(psi)[:2, :2] @ antenna[:2])
-    if not math.isfinite(info.duration):
-        info.duration = t_last
-    series['actuator_angles'] = {k: (np.asarray(v[0]), np.asarray(v[1]))
-                                 for k, v in actuators.items()}
-    if roll:
-        series['roll'] = np.asarray(roll)      # rows t, phi, p, a_z
-    for k, v in list(series.items()):
-        if isinstance(v, tuple):
-            series[k] = (np.asarray(v[0]), np.asarray(v[1]))
-    run = BagRun(info, rec, counts, {}, {}, series,
-                 t_first=t_first if math.isfinite(t_first) else math.nan)
-    run.layout = layout
-    return run
+        series.add(topic, t_ns, m)
+    return series.bag_run(antenna)
 
 
 # --------------------------------------------------------------------------- figures
