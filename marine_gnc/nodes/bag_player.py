@@ -38,6 +38,7 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
@@ -234,7 +235,6 @@ class BagPlayer(c.GncNode):
         self._stop.wait(self.p('start_delay'))
 
     def _wait_acked(self) -> None:
-        from rclpy.duration import Duration
         for topic, pub in self.pubs.items():
             if pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE and \
                     not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT)):

@@ -35,6 +35,7 @@ from marine_gnc.capability import report as rep
 from marine_gnc.capability import dnv_st_0111 as dnv
 from marine_gnc.capability.dnv import DNVCapability, model_for_level2
 from marine_gnc.runs import cli
+from marine_gnc.runs.cluster import single_blas_thread
 
 PROG = 'capability'
 DEFAULT_VESSEL = 'psv_mmc887'
@@ -131,14 +132,13 @@ def analysis(a: argparse.Namespace) -> DNVCapability:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``capability``."""
-    from marine_gnc.runs.cluster import single_blas_thread
     single_blas_thread()        # the same floating point as the Dask workers of Level 3
     argv = sys.argv[1:] if args is None else list(args)
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument('--level', default='1')
     known, rest = pre.parse_known_args(argv)
     if known.level == '3':
-        from marine_gnc.nodes import capability_l3
+        from marine_gnc.nodes import capability_l3  # lazy: --level 3 only (~10 ms of start-up)
         return capability_l3.main(rest)
     ap = _parser()
     try:

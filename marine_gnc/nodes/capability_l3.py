@@ -30,6 +30,7 @@ import sys
 from marine_gnc.capability import level3 as l3
 from marine_gnc.core import jsonout
 from marine_gnc.runs import cli
+from marine_gnc.runs.cluster import single_blas_thread
 
 PROG = 'capability_l3'
 
@@ -79,7 +80,6 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``capability_l3``; the exit code."""
-    from marine_gnc.runs.cluster import single_blas_thread
     single_blas_thread()        # the same floating point as the Dask workers
     ap = _parser()
     try:
@@ -87,6 +87,7 @@ def main(args: list[str] | None = None) -> int:
     except SystemExit as exc:         # --help (0) or an argparse error (2, message printed)
         return int(exc.code or 0)
     try:
+        # lazy: runs.scenario loads scipy.signal (~1 s), not needed for --help or a bad option
         from marine_gnc.runs.scenario import load_scenario
         load_scenario(a.scenario)         # a bad name: exit 2 before any cluster starts
         st = l3.Level3Settings(scenario=a.scenario, settle=a.settle, window=a.window,

@@ -77,7 +77,7 @@ def run(name: str) -> int:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         return module.main()
     code = module.main()
-    import logging
+    import logging  # lazy: only a node's exit needs it; entry loads nothing it can avoid
     logging.shutdown()
     _flush()
     os._exit(code if isinstance(code, int) else 1)

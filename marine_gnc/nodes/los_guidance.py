@@ -67,6 +67,7 @@ import time
 
 from nav_msgs.msg import Odometry, Path
 import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import Float64, Int32
 from std_srvs.srv import Trigger
@@ -157,7 +158,6 @@ class LosGuidanceNode(c.GncNode):
         Declared with dynamic typing because an empty default has no array type and a
         params file may give integers; :func:`flat_route` checks the values.
         """
-        from rcl_interfaces.msg import ParameterDescriptor
         desc = ParameterDescriptor(
             description='route [N1, E1, N2, E2, ...] (m, map_ned); guidance/waypoints '
                         'replaces it', dynamic_typing=True)

@@ -47,8 +47,11 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 from nav_msgs.msg import Odometry
+import rclpy
+from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -186,9 +189,6 @@ def call_enable(on: bool, timeout: float = 20.0, args: list[str] | None = None) 
     what ``ros2 service call rrd/enable std_srvs/srv/SetBool "{data: true}"`` does where the
     ros2 CLI is installed.
     """
-    import time
-    import rclpy
-    from rclpy.node import Node
     rclpy.init(args=args)
     node = Node('rrd_enable_cli')
     try:

@@ -64,10 +64,11 @@ from marine_gnc.models.craft import load_craft
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.core.names import ACTIVE_LEG
 from marine_gnc.nodes import common as c
-from marine_gnc.nodes.stack import check_parameters, IntraProcess, NODES
+from marine_gnc.nodes.stack import check_parameters, IntraProcess, node_class, NODES
 from marine_gnc.runs import cli, use_cases
 from marine_gnc.runs.batch import (add_run_arguments, prepare, report, run_in_process,
                                    write_outputs)
+from marine_gnc.runs.cluster import single_blas_thread
 from marine_gnc.runs.scenario import (AUTOPILOT_SETPOINTS, craft_figures, judge_figures,
                                       Scenario)
 
@@ -685,8 +686,6 @@ def _run_composed(node: Collector, ex: IntraProcess, others: list, built: list, 
     never goes through DDS); the simulator's stepping loop drives the executor until the
     recorder has the ground truth at the duration. Returns (what broke or '', the wall
     time at which simulated time started). ``built`` receives the nodes built."""
-    from rclpy.parameter import Parameter
-    from marine_gnc.nodes.stack import node_class
     try:
         for name in others + ['simulator']:
             built.append(c.build_node(lambda: node_class(name)(context=node.context)))
@@ -759,7 +758,6 @@ def check_sets(sc: Scenario, overrides: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run marine_gnc scenario``."""
-    from marine_gnc.runs.cluster import single_blas_thread
     single_blas_thread()        # here and in the node processes (inherited environment)
     ap = cli.ArgumentParser(prog='scenario', description=__doc__.split('\n\n')[0])
     add_run_arguments(ap)

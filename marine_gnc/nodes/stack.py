@@ -316,6 +316,8 @@ class IntraProcess(StepExecutor):
 def spin(nodes: list, executor) -> None:
     """Spin every node of ``nodes`` on ``executor`` until a stop is requested: through the
     simulator's stepping loop when it is one of them, else plainly."""
+    # lazy: node modules load by name (node_class); a stack without the simulator does not
+    # pay for its plant (~0.25 s)
     from marine_gnc.nodes.simulator import Simulator
     for node in nodes:
         executor.add_node(node)

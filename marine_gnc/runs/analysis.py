@@ -28,6 +28,7 @@ from marine_gnc.metrics import dp as metrics
 from marine_gnc.bags import BagReader
 from marine_gnc.core.frames import navsat_to_ned, odom_eta, stamp_to_sec
 from marine_gnc.core.kinematics import Rz, quat_to_euler, ssa
+from marine_gnc.models.vessel import load_vessel
 from marine_gnc.core.names import (
     ACTUATOR_COMMAND, AUTOPILOT_HEADING, CROSS_TRACK_ERROR, DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON,
     DP_SETPOINT, GNSS, GT_ODOM, IMU, STATE_ODOM, WAYPOINTS)
@@ -324,7 +325,6 @@ def _vessel_layout(name: str) -> tuple:
     antenna : numpy.ndarray
         The antenna's position in BODY (m); zeros for a craft.
     """
-    from marine_gnc.models.vessel import load_vessel
     try:
         vessel = load_vessel(name)
         layout, antenna = vessel.layout, vessel.gnss_antenna
@@ -676,9 +676,9 @@ def summarize(run: BagRun, baseline: BagRun | None = None) -> dict:
 
 def write_report(run: BagRun, summary: dict, out: Path) -> list[Path]:
     """PNG plots and ``report.md`` into ``out``; returns the files written."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib only for the plots
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: after the backend is chosen
 
     out.mkdir(parents=True, exist_ok=True)
     files = [out / 'dp.png', out / 'power.png']

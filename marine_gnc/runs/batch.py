@@ -27,6 +27,7 @@ from marine_gnc.core.config import ConfigError
 from marine_gnc.runs import analysis
 from marine_gnc.loops.datum import datum_radians
 from marine_gnc.runs import cli
+from marine_gnc.runs.cluster import single_blas_thread
 from marine_gnc.runs.dp_stack import scenario_stack
 from marine_gnc.runs.scenario import load_scenario, plot, Scenario
 
@@ -180,7 +181,6 @@ def prepare(args: argparse.Namespace) -> tuple[Scenario, dict, Path]:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m marine_gnc.runs.batch NAME`` (no ROS needed)."""
-    from marine_gnc.runs.cluster import single_blas_thread
     single_blas_thread()        # the floating point of a campaign's case (Dask's workers)
     ap = cli.ArgumentParser(prog='batch', description=__doc__.split('\n\n')[0])
     add_run_arguments(ap)

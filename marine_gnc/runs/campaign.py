@@ -51,9 +51,19 @@ from typing import Any
 
 import numpy as np
 
+import marine_gnc
 from marine_gnc.core import jsonout
 from marine_gnc.core.config import ConfigError, load_yaml, resolve, Section
+from marine_gnc.loops import dp as dp_loop
+from marine_gnc.loops.allocation import allocation_specs
+from marine_gnc.loops.observer import observer_params
+from marine_gnc.loops.plant import plant_specs
+from marine_gnc.models.vessel import load_vessel
 from marine_gnc.runs import cli
+from marine_gnc.runs.campaign_report import write_report
+from marine_gnc.runs.cluster import (check_address, ClusterError, connect, security,
+                                     single_blas_thread)
+from marine_gnc.runs.digest import code_digest
 from marine_gnc.runs.dp_stack import OBSERVERS
 from marine_gnc.runs.scenario import load_scenario
 
@@ -88,11 +98,6 @@ class Campaign:
 @functools.lru_cache(maxsize=16)
 def _specs_of(node: str, vessel: str) -> dict:
     """{parameter: ParamSpec} of a node of the DP stack."""
-    from marine_gnc.loops import dp as dp_loop
-    from marine_gnc.loops.allocation import allocation_specs
-    from marine_gnc.loops.observer import observer_params
-    from marine_gnc.loops.plant import plant_specs
-    from marine_gnc.models.vessel import load_vessel
     v = load_vessel(vessel)
     if node == 'simulator':
         specs = plant_specs(vessel, v)
@@ -274,8 +279,6 @@ def _overrides(camp: Campaign, case: dict) -> dict:
 def fingerprint(camp: Campaign) -> dict:
     """What the kept cases of ``camp`` depend on: scenario, duration, set, sweep, Monte Carlo
     spec, the cases (so the seeds), the package version and code (with its config files)."""
-    import marine_gnc
-    from marine_gnc.runs.digest import code_digest
     # as it reads back from cases.jsonl (plain JSON types), so the two compare equal
     return json.loads(jsonout.dumps({
         'scenario': camp.scenario, 'duration': camp.duration, 'set': camp.spec.get('set'),
@@ -354,8 +357,8 @@ def read_log(path: Path, fp: dict) -> dict[int, dict]:
 def run_case(scenario: str, duration: float | None, overrides: dict, case: dict) -> dict:
     """One case in this process (a Dask task): its parameters and summary figures, or its
     error. Never raises; returns only the summary figures (the trace stays here)."""
+    # lazy: only a case (a Dask worker) runs one; the client skips analysis and bags (~50 ms)
     from marine_gnc.runs.batch import run_in_process
-    from marine_gnc.runs.cluster import single_blas_thread
     single_blas_thread()
     row: dict[str, Any] = dict(case)
     t0 = time.perf_counter()
@@ -436,8 +439,7 @@ def run_campaign(camp: Campaign, out: Path, workers: int = 2, scheduler: str | N
     marine_gnc.runs.cluster.ClusterError
         A bad worker count or scheduler, or a cluster without this marine_gnc.
     """
-    from dask.distributed import as_completed
-    from marine_gnc.runs.cluster import connect
+    from dask.distributed import as_completed  # lazy: Dask is heavy (~0.15 s), campaigns only
     fp = fingerprint(camp)
     out.mkdir(parents=True, exist_ok=True)
     log = out / 'cases.jsonl'
@@ -479,7 +481,6 @@ def run_campaign(camp: Campaign, out: Path, workers: int = 2, scheduler: str | N
 
 def _report(camp: Campaign, rows: list[dict], out: Path) -> None:
     """Write ``report.md`` and its plots; a report that fails leaves the table intact."""
-    from marine_gnc.runs.campaign_report import write_report
     drawn = camp.spec.get('drawn_seed')       # one seed per draw: not a swept parameter
     params = [k for k in (camp.cases[0] if camp.cases else {})
               if k != 'case' and not (drawn and k == 'simulator.seed')]
@@ -514,8 +515,6 @@ def write_csv(rows: list[dict], path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run marine_gnc campaign``: 0 when every case passed, 1 when one
     failed or raised, 2 for a bad campaign, option or cluster (one line), 130 on Ctrl-C."""
-    from marine_gnc.runs.cluster import check_address, ClusterError, security, \
-        single_blas_thread
     single_blas_thread()
     ap = cli.ArgumentParser(prog='campaign', description=__doc__.split('\n\n')[0])
     ap.add_argument('file', help='campaign YAML (config/campaigns/<name> or a path)')

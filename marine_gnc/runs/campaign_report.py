@@ -27,6 +27,8 @@ from pathlib import Path
 import sys
 from typing import Any, Iterable
 
+import numpy as np
+
 from marine_gnc.runs import cli
 
 #: the figures plotted and summarised: (column, label)
@@ -149,7 +151,6 @@ def _pct(rate: float) -> str:
 
 
 def _stats(values: list[float]) -> str:
-    import numpy as np
     a = np.asarray(values, dtype=float)
     return ' | '.join(f'{x:.4g}' for x in (a.min(), np.median(a), np.percentile(a, 95),
                                            a.max()))
@@ -157,9 +158,9 @@ def _stats(values: list[float]) -> str:
 
 def _panel_grid(n: int):
     """A figure with ``n`` panels in two columns (one for a single panel): (fig, axes)."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib only for the plots
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: after the backend is chosen
     ncol = 2 if n > 1 else 1
     nrow = math.ceil(n / ncol)
     return plt.subplots(nrow, ncol, figsize=(5.5 * ncol, 3.6 * nrow), squeeze=False)
@@ -167,7 +168,7 @@ def _panel_grid(n: int):
 
 def _save_panels(fig, axes, n: int, title: str, path: Path) -> Path:
     """Hide the panels after the first ``n``, title, save to ``path`` and close."""
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib only for the plots
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     fig.suptitle(title)

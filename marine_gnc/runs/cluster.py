@@ -27,6 +27,8 @@ import signal
 from typing import Any
 from urllib.parse import urlsplit
 
+import marine_gnc
+from marine_gnc.runs import cluster_probe
 from marine_gnc.runs.digest import code_digest
 
 #: Environment variables that fix the thread count of OpenBLAS, MKL and OpenMP
@@ -64,7 +66,7 @@ def single_blas_thread() -> None:
     if _BLAS_DONE:
         return
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import threadpool_limits  # optional, and only on the first call
     except ImportError:        # the environment variables still hold for what loads later
         return
     threadpool_limits(1)
@@ -117,7 +119,7 @@ def security(ca_file: str | None = None, cert: str | None = None,
     if ca_file is None or cert is None:
         raise ClusterError('TLS needs --tls-ca-file and --tls-cert (and --tls-key unless the '
                            'certificate file holds the key)')
-    from distributed.security import Security
+    from distributed.security import Security  # lazy: Dask's stack only for TLS
     return Security(tls_ca_file=ca_file, tls_client_cert=cert, tls_client_key=key,
                     require_encryption=True)
 
@@ -153,8 +155,7 @@ class Connection:
 
 def _probe_all(client) -> dict:
     """{'scheduler ADDR' or 'worker ADDR': probe()} of every process of the cluster."""
-    import cloudpickle
-    from marine_gnc.runs import cluster_probe
+    import cloudpickle  # lazy: Dask's stack, only to probe an external cluster
     cloudpickle.register_pickle_by_value(cluster_probe)
     out = {f'scheduler {client.scheduler.address}': client.run_on_scheduler(cluster_probe.probe)}
     for addr, res in client.run(cluster_probe.probe, on_error='return').items():
@@ -173,7 +174,6 @@ def check_versions(client) -> None:
         One line naming every process that cannot import the package or imports another
         version or other code, and what to run there.
     """
-    import marine_gnc
     want = (marine_gnc.__version__, code_digest())
     bad = []
     for who, r in _probe_all(client).items():
@@ -215,13 +215,14 @@ def connect(scheduler: str | None = None, workers: int = 2, dashboard: bool = Tr
         A bad worker count or address, an unreachable scheduler, no worker, or a machine
         without this marine_gnc: one line.
     """
+    # lazy: Dask (~0.15 s) only here; every runner imports this module for single_blas_thread
     from dask.distributed import Client
     if scheduler is None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ClusterError(f'--workers {workers!r}: expected a positive number of '
                                'worker processes')
-        import dask
-        from dask.distributed import LocalCluster
+        import dask  # lazy: as Client above
+        from dask.distributed import LocalCluster  # lazy: as Client above
         # the workers ignore SIGINT (inherited through spawn): Ctrl-C reaches this process
         # only, which closes the cluster, instead of a traceback from every worker
         old = signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -236,7 +237,7 @@ def connect(scheduler: str | None = None, workers: int = 2, dashboard: bool = Tr
         return Connection(client, cluster, client.dashboard_link if dashboard else None)
     address = check_address(scheduler)
     if address.startswith('tls://') and tls is None:
-        import dask
+        import dask  # lazy: as Client above
         if not dask.config.get('distributed.comm.tls.ca-file', None):
             raise ClusterError(f'--scheduler {address}: a tls:// address needs --tls-ca-file '
                                'and --tls-cert (or distributed.comm.tls in the Dask config)')

@@ -17,14 +17,16 @@ def probe() -> dict:
         ``host``, ``pid``, ``python`` (sys.executable), ``version`` and ``code`` (the
         package's version and source digest, None when it does not import), ``error``.
     """
-    import os
-    import socket
-    import sys
+    # imported here, not at module level: cloudpickle sends this function by value to a
+    # process that may lack marine_gnc, and it must run there on its own
+    import os  # in the probe: sent by value
+    import socket  # in the probe: sent by value
+    import sys  # in the probe: sent by value
     out = {'host': socket.gethostname(), 'pid': os.getpid(), 'python': sys.executable,
            'version': None, 'code': None, 'error': ''}
     try:
-        import marine_gnc
-        from marine_gnc.runs.digest import code_digest
+        import marine_gnc  # in the try: a worker without the package reports the error
+        from marine_gnc.runs.digest import code_digest  # likewise
         out['version'] = marine_gnc.__version__
         out['code'] = code_digest()
     except Exception as exc:   # noqa: BLE001 - reported to the client, one line

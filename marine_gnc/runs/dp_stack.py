@@ -21,6 +21,7 @@ fault harness can reach into them: trip a thruster, freeze a sensor, jump a fix.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Callable
 
 import numpy as np
@@ -98,7 +99,6 @@ def _ns(t: float) -> int:
 
 
 def _ns_view(**fields):
-    from types import SimpleNamespace
     return SimpleNamespace(**fields)
 
 

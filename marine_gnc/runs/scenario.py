@@ -25,11 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
+from marine_gnc.guidance.los import track_errors
 from marine_gnc.metrics import dp as metrics
 from marine_gnc.core.config import Section, load_yaml, resolve
 from marine_gnc.core.kinematics import ssa
 from marine_gnc.core.names import (ACTIVE_LEG, AUTOPILOT_DEPTH, AUTOPILOT_HEADING, AUTOPILOT_SPEED,
                                    GT_ODOM, WAYPOINTS)
+from marine_gnc.runs import use_cases
 
 KNOWN_NODES = ('simulator', 'kalman_observer', 'passive_observer', 'dp_controller', 'allocation',
                'autopilot', 'los_guidance', 'rrd_controller')
@@ -105,7 +107,6 @@ def _route(sec: Section, key: str) -> list:
 
 def load_scenario(name: str) -> Scenario:
     """Read and check a scenario file; errors name the file and key."""
-    from marine_gnc.runs import use_cases
     path = resolve('scenarios', name)
     root = Section(load_yaml(path), path)
     uc = params_file = None
@@ -232,8 +233,8 @@ def craft_figures(bag_path: Path | str, sc: Scenario) -> dict:
     setpoint z_d, the overshoot (fraction of the change) and the largest |z - z_d| over the
     last 10 s of the run.
     """
+    # lazy: only a craft run's figures read its bag here (the in-process runs never do)
     from marine_gnc.bags import BagReader
-    from marine_gnc.guidance.los import track_errors
     gt, legs, depth_sp, routes = [], [], [], []
     with BagReader(bag_path) as reader:
         for topic, t_ns, m in reader.messages([GT_ODOM, ACTIVE_LEG, AUTOPILOT_DEPTH, WAYPOINTS]):
@@ -517,9 +518,9 @@ def evaluate(sc: Scenario, rec: Record, layout, wave_period: float,
 
 def plot(sc: Scenario, rec: Record, layout, path: Path, title: str = '') -> None:
     """Write the run's PNG: track, N/E/psi errors, observer error, thrust per actuator."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib only for the plot
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: after the backend is chosen
 
     a = rec.arrays()
     fig, ax = plt.subplots(3, 2, figsize=(13, 11))

@@ -127,16 +127,18 @@ COMMON_ARGUMENTS = ('namespace', 'vessel', 'real_time_factor', 'lockstep', 'para
 def law_choices(node: str, param: str) -> tuple[str, ...]:
     """The names a node offers for a law or method parameter (its registry's)."""
     if node == 'dp_controller' and param == 'law':
+        # lazy: only the asked node's registry; each pulls in its laws (0.2-0.5 s), and
+        # launch files import this module
         from marine_gnc.control.dp.registry import REGISTRY
         return REGISTRY.names()
     if node == 'autopilot' and param == 'law':
-        from marine_gnc.loops.autopilot import LAW
+        from marine_gnc.loops.autopilot import LAW  # lazy: as REGISTRY above
         return tuple(LAW.choices)
     if node == 'los_guidance' and param == 'method':
-        from marine_gnc.loops.guidance import METHODS
+        from marine_gnc.loops.guidance import METHODS  # lazy: as REGISTRY above
         return tuple(METHODS)
     if node == 'rrd_controller' and param == 'law':
-        from marine_gnc.control.rrd import LAWS
+        from marine_gnc.control.rrd import LAWS  # lazy: as REGISTRY above
         return tuple(LAWS)
     raise KeyError(f'{node}.{param} is no law or method parameter')
 
@@ -300,6 +302,7 @@ def launch_arguments(uc: UseCase) -> list[Argument]:
 def check_arguments(uc: UseCase, values: dict[str, str]) -> str | None:
     """The reason the launch must not start (an unknown vessel, one of the wrong kind, a bad
     namespace, factor or parameter file), or None."""
+    # lazy: the plant models (~0.2 s) only when a launch checks its arguments
     from marine_gnc.loops.plant import is_craft_vessel
     try:
         namespace_prefix(values.get('namespace', ''))
@@ -383,12 +386,13 @@ def generate_launch_description(name: str):
     the node failed (:func:`exit_actions`). The arguments are checked before any node
     starts (:func:`check_arguments`): a refusal is an ERROR and exit code 1
     (:class:`LaunchRefused`)."""
+    # lazy: launch and launch_ros are ROS (they import rclpy); runs/ imports without them
     from launch import LaunchDescription
-    from launch.actions import (DeclareLaunchArgument, LogInfo, OpaqueFunction,
-                                RegisterEventHandler, Shutdown)
-    from launch.event_handlers import OnProcessExit
+    from launch.actions import (DeclareLaunchArgument, LogInfo,  # lazy: ROS, as above
+                                OpaqueFunction, RegisterEventHandler, Shutdown)
+    from launch.event_handlers import OnProcessExit  # lazy: ROS, as above
     from launch.substitutions import LaunchConfiguration
-    from launch_ros.actions import Node
+    from launch_ros.actions import Node  # lazy: ROS, as above
 
     uc = use_case(name)
     args = launch_arguments(uc)
