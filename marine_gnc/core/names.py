@@ -85,3 +85,5 @@ DEFAULT_DATUM_DEG = (63.4400, 10.4000)
 #: The default datum in radians (the deprecated ``datum_lat``/``datum_lon`` parameters).
 DEFAULT_DATUM_LAT = math.radians(DEFAULT_DATUM_DEG[0])
 DEFAULT_DATUM_LON = math.radians(DEFAULT_DATUM_DEG[1])
+#: the same (lat, lon) in radians
+DEFAULT_DATUM = (DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON)

@@ -81,9 +81,6 @@ _HDG_H = np.zeros((1, NX))
 _HDG_H[0, 5] = _HDG_H[0, 8] = 1.0     # y_psi = psi + psi_w
 
 
-_vec3 = vec3
-
-
 @dataclass
 class KalmanParams:
     """Tuning of :class:`DPKalmanFilter`. Vectors are ordered (North/surge, East/sway, yaw).
@@ -157,7 +154,7 @@ class KalmanParams:
                      'heading_std', 'dead_reckoning_after', 'init_velocity_std'):
             out[name] = pos(name)
         for name in ('wave_std', 'accel_noise', 'bias_noise', 'init_bias_std'):
-            a = _vec3(name, getattr(self, name))
+            a = vec3(name, getattr(self, name))
             if np.any(a <= 0):
                 raise ValueError(f'{name} must be > 0, got {a.tolist()}')
             out[name] = a

@@ -73,9 +73,6 @@ from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.core.validation import finite_array, finite_scalar, vec3
 
 
-_vec3 = vec3
-
-
 @dataclass
 class PassiveParams:
     """Tuning of :class:`PassiveObserver`. Vectors are (North/surge, East/sway, yaw).
@@ -138,7 +135,7 @@ class PassiveParams:
                     or not v > 0 or (math.isinf(v) and name != 'bias_time_constant'):
                 raise ValueError(f'{name} must be a positive number, got {v!r}')
             out[name] = float(v)
-        k4 = _vec3('k4', out['k4'])
+        k4 = vec3('k4', out['k4'])
         if np.any(k4 <= 0):
             raise ValueError(f'k4 must be > 0, got {k4.tolist()}')
         out['k4'] = k4

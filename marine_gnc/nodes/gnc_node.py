@@ -376,7 +376,7 @@ class GncNode(Node):
             if read is not None and len(data) >= 12:
                 recv[cell[0]] = header_stamp_ns(data)
 
-        def take(data: bytes) -> None:
+        def take(data: bytes) -> None:      # a held message, served later
             on_msg(deserialize_message(data, msg_type))
 
         def on_bytes(data: bytes) -> None:
@@ -403,7 +403,7 @@ class GncNode(Node):
                     note(data)
                     return self._hold(topic, data, take)
                 self._side_budget -= 1
-            take(data)
+            on_msg(deserialize_message(data, msg_type))     # as take(): one call fewer
         return on_bytes
 
     def _hold(self, topic: str, data: bytes, take: Callable[[bytes], None]) -> None:

@@ -30,14 +30,12 @@ from marine_gnc.core.frames import navsat_to_ned, odom_eta, stamp_to_sec
 from marine_gnc.core.kinematics import Rz, quat_to_euler, ssa
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.core.names import (
-    ACTUATOR_COMMAND, AUTOPILOT_HEADING, CROSS_TRACK_ERROR, DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON,
+    ACTUATOR_COMMAND, AUTOPILOT_HEADING, CROSS_TRACK_ERROR, DEFAULT_DATUM,
     DP_SETPOINT, GNSS, GT_ODOM, IMU, STATE_ODOM, WAYPOINTS)
 from marine_gnc.runs.scenario import Record, evaluate, plot
 
 RUN_INFO_KEY = 'marine_gnc.run_info'
 
-#: Default local datum (Trondheimsfjorden, radians), from marine_gnc.core.names.
-DEFAULT_DATUM = (DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON)
 #: Keys of a run's ``criteria`` that configure the evaluation rather than judge it.
 CRITERIA_SETTINGS = ('window', 'observer_start', 'reconverge_time')
 #: Length of the default evaluation window of a bag without run info (s), as the runner's.

@@ -35,15 +35,12 @@ from marine_gnc.loops.dp import DPControlLoop
 from marine_gnc.loops.observer import ObserverLoop
 from marine_gnc.loops.plant import make_plant_loop, PeriodOutput
 from marine_gnc.models.vessel import load_vessel
-from marine_gnc.core.names import (ACHIEVED_TAU, ACTUATOR_COMMAND, CONTROL_TAU, DEFAULT_DATUM_LAT,
-                                   DEFAULT_DATUM_LON, GNSS, GT_ODOM, IMU, STATE_ODOM)
+from marine_gnc.core.names import (ACHIEVED_TAU, ACTUATOR_COMMAND, CONTROL_TAU, DEFAULT_DATUM,
+                                   GNSS, GT_ODOM, IMU, STATE_ODOM)
 from marine_gnc.core.params import defaults
 
 #: observer node -> estimator of the observer registry
 OBSERVERS = {'kalman_observer': 'kalman', 'passive_observer': 'passive'}
-
-#: default datum of map_ned (radians), as the nodes declare it (from marine_gnc.core.names)
-DEFAULT_DATUM = (DEFAULT_DATUM_LAT, DEFAULT_DATUM_LON)
 
 
 @dataclass
@@ -78,16 +75,16 @@ class Trace:
         for row in self.state:
             out.append((_ns(row[0]), 1, STATE_ODOM, _odom_view(row)))
         for row in self.gnss:
-            out.append((_ns(row[0]), 2, GNSS, _ns_view(
-                header=_header(row[0], frames.GNSS_LINK), status=_ns_view(status=2),
+            out.append((_ns(row[0]), 2, GNSS, SimpleNamespace(
+                header=_header(row[0], frames.GNSS_LINK), status=SimpleNamespace(status=2),
                 latitude=row[1], longitude=row[2], altitude=row[3])))
         for row in self.imu:
-            out.append((_ns(row[0]), 3, IMU, _ns_view(
+            out.append((_ns(row[0]), 3, IMU, SimpleNamespace(
                 header=_header(row[0], frames.IMU_FRD), orientation=_xyzw(*row[1:5]),
                 angular_velocity=_xyz(*row[5:8]), linear_acceleration=_xyz(*row[8:11]))))
         n = len(names)
         for row in self.command:
-            out.append((_ns(row[0]), 4, ACTUATOR_COMMAND, _ns_view(
+            out.append((_ns(row[0]), 4, ACTUATOR_COMMAND, SimpleNamespace(
                 header=_header(row[0], ''), name=list(names), position=list(row[1:1 + n]),
                 velocity=list(row[1 + n:1 + 2 * n]), effort=list(row[1 + 2 * n:1 + 3 * n]))))
         out.sort(key=lambda m: (m[0], m[1]))
@@ -98,29 +95,28 @@ def _ns(t: float) -> int:
     return int(round(t * 1e9))
 
 
-def _ns_view(**fields):
-    return SimpleNamespace(**fields)
-
-
 def _header(t: float, frame_id: str):
     ns = _ns(t)
-    return _ns_view(stamp=_ns_view(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
-                    frame_id=frame_id)
+    return SimpleNamespace(stamp=SimpleNamespace(sec=ns // 1_000_000_000,
+                                                 nanosec=ns % 1_000_000_000),
+                           frame_id=frame_id)
 
 
 def _xyz(x, y, z):
-    return _ns_view(x=x, y=y, z=z)
+    return SimpleNamespace(x=x, y=y, z=z)
 
 
 def _xyzw(x, y, z, w):
-    return _ns_view(x=x, y=y, z=z, w=w)
+    return SimpleNamespace(x=x, y=y, z=z, w=w)
 
 
 def _odom_view(row):
-    return _ns_view(
+    return SimpleNamespace(
         header=_header(row[0], frames.MAP_NED), child_frame_id=frames.BASE_FRD,
-        pose=_ns_view(pose=_ns_view(position=_xyz(*row[1:4]), orientation=_xyzw(*row[4:8]))),
-        twist=_ns_view(twist=_ns_view(linear=_xyz(*row[8:11]), angular=_xyz(*row[11:14]))))
+        pose=SimpleNamespace(pose=SimpleNamespace(position=_xyz(*row[1:4]),
+                                                  orientation=_xyzw(*row[4:8]))),
+        twist=SimpleNamespace(twist=SimpleNamespace(linear=_xyz(*row[8:11]),
+                                                    angular=_xyz(*row[11:14]))))
 
 
 def _odom_row(t: float, eta: np.ndarray, nu: np.ndarray) -> tuple:

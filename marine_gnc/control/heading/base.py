@@ -17,7 +17,7 @@ import numpy as np
 
 from marine_gnc.core.kinematics import ssa
 from marine_gnc.core.params import ParamSpec, Registry
-from marine_gnc.core.validation import number  # noqa: F401 (the laws import it from here)
+from marine_gnc.core.validation import number
 
 #: The heading laws by name, in the order of the README table (the node's ``law`` choices):
 #: each law module registers its class with ``@HEADING_LAWS.register``;

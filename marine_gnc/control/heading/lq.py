@@ -9,7 +9,8 @@ import math
 
 import numpy as np
 
-from marine_gnc.control.heading.base import HEADING_LAWS, HeadingLaw, number
+from marine_gnc.control.heading.base import HEADING_LAWS, HeadingLaw
+from marine_gnc.core.validation import number
 from marine_gnc.control.lq import lqtracker
 from marine_gnc.core.params import ParamSpec
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import math
 
-from marine_gnc.control.heading.base import HEADING_LAWS, HeadingLaw, number
+from marine_gnc.control.heading.base import HEADING_LAWS, HeadingLaw
+from marine_gnc.core.validation import number
 from marine_gnc.core.params import ParamSpec
 
 
