@@ -134,11 +134,14 @@ class ActuatorServo:
 
     def __init__(self, specs: tuple[ActuatorSpec, ...]):
         self.specs = specs
-        self.lo = np.array([s.min for s in specs])
-        self.hi = np.array([s.max for s in specs])
-        self.rate = np.array([s.rate_max for s in specs])
-        self.T = np.array([s.time_constant for s in specs])
-        self.u = np.clip(np.zeros(len(specs)), self.lo, self.hi)
+        self._set(np.array([s.min for s in specs]), np.array([s.max for s in specs]),
+                  np.array([s.rate_max for s in specs]),
+                  np.array([s.time_constant for s in specs]))
+
+    def _set(self, lo: np.ndarray, hi: np.ndarray, rate: np.ndarray, T: np.ndarray) -> None:
+        """The limits and lags, and the servo at rest at 0 clipped to the limits."""
+        self.lo, self.hi, self.rate, self.T = lo, hi, rate, T
+        self.u = np.clip(np.zeros(len(hi)), lo, hi)
 
     @classmethod
     def limits(cls, lo, hi, rate) -> 'ActuatorServo':
@@ -147,11 +150,10 @@ class ActuatorServo:
         at rest at 0 clipped to the limits, as :meth:`__init__` builds them from specs."""
         servo = cls.__new__(cls)
         servo.specs = ()
-        servo.lo = np.atleast_1d(np.asarray(lo, dtype=float))
-        servo.hi = np.atleast_1d(np.asarray(hi, dtype=float))
-        servo.rate = np.array(np.broadcast_to(np.asarray(rate, dtype=float), servo.hi.shape))
-        servo.T = np.zeros_like(servo.hi)
-        servo.u = np.clip(np.zeros_like(servo.hi), servo.lo, servo.hi)
+        hi = np.atleast_1d(np.asarray(hi, dtype=float))
+        servo._set(np.atleast_1d(np.asarray(lo, dtype=float)), hi,
+                   np.array(np.broadcast_to(np.asarray(rate, dtype=float), hi.shape)),
+                   np.zeros_like(hi))
         return servo
 
     def step(self, cmd: np.ndarray, dt: float) -> np.ndarray:
