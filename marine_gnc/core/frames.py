@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from marine_gnc.core.kinematics import euler_to_quat, llh_to_ned, ned_to_llh, quat_to_rotation
+from marine_gnc.core.kinematics import llh_to_ned, ned_to_llh, quat_floats, rotation_rows
 from marine_gnc.core.names import (  # noqa: F401 - frames.MAP_NED, ... for its users
     BASE_FRD, GNSS_LINK, IMU_FRD, MAP_NED)
 
@@ -101,11 +101,11 @@ _ENU_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 _FLU_TO_FRD = np.diag([1.0, -1.0, -1.0])
 
 
-def euler_of(R: np.ndarray) -> tuple[float, float, float]:
-    """(phi, theta, psi) zyx of a rotation matrix (Fossen (2.18))."""
-    phi = math.atan2(R[2, 1], R[2, 2])
-    theta = -math.asin(max(-1.0, min(1.0, R[2, 0])))
-    psi = math.atan2(R[1, 0], R[0, 0])
+def euler_of(R) -> tuple[float, float, float]:
+    """(phi, theta, psi) zyx of a rotation matrix (Fossen (2.18)): an array or its rows."""
+    phi = math.atan2(R[2][1], R[2][2])
+    theta = -math.asin(max(-1.0, min(1.0, R[2][0])))
+    psi = math.atan2(R[1][0], R[0][0])
     return phi, theta, psi
 
 
@@ -116,7 +116,10 @@ def attitude_xyzw(x: float, y: float, z: float, w: float, world_ned: bool = True
     Exact conversion: R_ned_frd = P R_world_body F with P the ENU->NED and F the FRD->FLU
     permutation where the message uses REP-103 frames.
     """
-    R = quat_to_rotation(x, y, z, w)
+    R = rotation_rows(x, y, z, w)
+    if world_ned and body_frd:
+        return euler_of(R)          # the rows as floats: no 3x3 array for five entries
+    R = np.array(R)
     if not world_ned:
         R = _ENU_TO_NED @ R
     if not body_frd:
@@ -131,7 +134,7 @@ def attitude_ned(q: Any, world_ned: bool, body_frd: bool) -> tuple[float, float,
 
 def quat_xyzw(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
     """Quaternion components (floats, as a message holds them) of zyx Euler angles."""
-    x, y, z, w = euler_to_quat(phi, theta, psi)
+    x, y, z, w = quat_floats(phi, theta, psi)
     return float(x), float(y), float(z), float(w)
 
 
@@ -158,7 +161,12 @@ def world_position(x: float, y: float, z: float, world_ned: bool) -> np.ndarray:
 def finite(*values: Any) -> bool:
     """True when every number in every argument is finite."""
     try:
-        return all(bool(np.isfinite(np.asarray(v, dtype=float)).all()) for v in values)
+        for v in values:
+            # a message field is a float: math.isfinite is a tenth of the array check
+            if not (math.isfinite(v) if type(v) is float
+                    else np.isfinite(np.asarray(v, dtype=float)).all()):
+                return False
+        return True
     except (TypeError, ValueError):
         return False
 
@@ -298,12 +306,11 @@ def fix_wire(ne: np.ndarray, altitude: float, lat0: float, lon0: float) -> np.nd
 
 def covariance6(cov3: np.ndarray | None) -> list[float]:
     """6x6 row-major ROS covariance with a 3x3 (x, y, yaw) block placed at (0, 1, 5)."""
+    if cov3 is None:
+        return [0.0] * 36
     C = np.zeros((6, 6))
-    if cov3 is not None:
-        for a, i in enumerate(DOF3):
-            for b, j in enumerate(DOF3):
-                C[i, j] = cov3[a, b]
-    return [float(c) for c in C.ravel()]
+    C[np.ix_(DOF3, DOF3)] = cov3
+    return C.ravel().tolist()
 
 
 def ned_to_enu(points: Any) -> np.ndarray:

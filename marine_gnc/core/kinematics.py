@@ -4,7 +4,8 @@ Pure numpy, no ROS. Angles in radians, positions in metres.
 
 Public functions
 ----------------
-ssa, Rz, R2, Rzyx, J_Theta (Tzyx), Smtrx, euler_to_quat, quat_to_euler, quat_to_rotation,
+ssa, Rz, R2, Rzyx, J_Theta (Tzyx), Smtrx, euler_to_quat, quat_floats, quat_to_euler,
+quat_to_rotation, rotation_rows,
 llh_to_ned, ned_to_llh.
 """
 
@@ -102,8 +103,11 @@ def Smtrx(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
-def euler_to_quat(phi: float, theta: float, psi: float) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of zyx Euler angles (the ROS field order)."""
+def quat_floats(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w) of zyx Euler angles as Python floats (the ROS field order).
+
+    In floats: a message holds floats, and four numpy scalars cost more than the arithmetic.
+    """
     cr, sr = math.cos(phi / 2), math.sin(phi / 2)
     cp, sp = math.cos(theta / 2), math.sin(theta / 2)
     cy, sy = math.cos(psi / 2), math.sin(psi / 2)
@@ -111,7 +115,12 @@ def euler_to_quat(phi: float, theta: float, psi: float) -> np.ndarray:
     x = sr * cp * cy - cr * sp * sy
     y = cr * sp * cy + sr * cp * sy
     z = cr * cp * sy - sr * sp * cy
-    return np.array([x, y, z, w])
+    return x, y, z, w
+
+
+def euler_to_quat(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of zyx Euler angles (the ROS field order)."""
+    return np.array(quat_floats(phi, theta, psi))
 
 
 def quat_to_euler(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
@@ -163,18 +172,24 @@ def ned_to_llh(north: float, east: float, down: float,
     return lat, lon, h
 
 
-def quat_to_rotation(x: float, y: float, z: float, w: float) -> np.ndarray:
-    """Rotation matrix of a quaternion (x, y, z, w), normalized first; a zero or non-finite
-    norm raises ValueError."""
+def rotation_rows(x: float, y: float, z: float, w: float) -> tuple[tuple[float, ...], ...]:
+    """The rows of :func:`quat_to_rotation` as tuples of floats (normalized first; a zero
+    or non-finite norm raises ValueError): for the callers that read a few entries."""
     n = math.sqrt(x * x + y * y + z * z + w * w)
     if not math.isfinite(n) or n < 1e-9:
         raise ValueError('quaternion has zero or non-finite norm')
     x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+        (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+        (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def quat_to_rotation(x: float, y: float, z: float, w: float) -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w), normalized first; a zero or non-finite
+    norm raises ValueError."""
+    return np.array(rotation_rows(x, y, z, w))
 
 
 def remove_lever_arm(p_ant_ned, psi: float, antenna) -> np.ndarray:
