@@ -273,7 +273,8 @@ class DPLaw:
         """Saturated tau and the signed excess (tau - sat(tau)) per DOF."""
         if self.tau_max is None:
             return tau, np.zeros(3)
-        sat = np.clip(tau, -self.tau_max, self.tau_max)
+        # maximum/minimum: np.clip's dispatch costs twice their two calls on a 3-vector
+        sat = np.minimum(np.maximum(tau, -self.tau_max), self.tau_max)
         return sat, tau - sat
 
     def _integrate(self, z: np.ndarray, e: np.ndarray, dt: float, dtau_dz, excess) -> np.ndarray:
@@ -302,7 +303,7 @@ class DPLaw:
         if fh > lim_h:
             g[:2] *= lim_h / fh
         g[2] = min(max(g[2], -tau_max[2]), tau_max[2])
-        if np.array_equal(g, f):
+        if (g == f).all():                  # np.array_equal's checks cost 2 us here
             return z
         return np.linalg.lstsq(Kz, g, rcond=None)[0]
 
