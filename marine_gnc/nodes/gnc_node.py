@@ -172,6 +172,7 @@ class GncNode(Node):
         self._has_path = False
         self._held_side: dict[str, tuple[bytes, Callable[[bytes], None]]] = {}
         self.held: Counter = Counter()      # topic -> side messages held past the budget
+        self._clock_memo: list | None = None    # [reading or None] inside a message callback
         super().__init__(node_name, **kwargs)
         BUILDING[0] = self.get_fully_qualified_name()  # a refusal below names its file
         self._validators: dict[str, Validator] = {}
@@ -316,20 +317,29 @@ class GncNode(Node):
             callback(msg)
         deliver = callback if bounded is None else checked
         if read is None:
-            on_msg = deliver
-        elif gate is None:
+            return deliver
+        if gate is None:        # /clock among them: it sets the clock, so no memo
             def on_msg(msg) -> None:
                 recv[cell[0]] = read(msg)
                 deliver(msg)
-        else:
-            def on_msg(msg) -> None:
-                t_ns = read(msg)
-                reason = gate(topic, t_ns)
-                if reason:
-                    return refuse(topic, reason)
-                recv[cell[0]] = t_ns
-                deliver(msg)
-        return on_msg
+            return on_msg
+
+        def gated(msg) -> None:
+            t_ns = read(msg)
+            reason = gate(topic, t_ns)
+            if reason:
+                return refuse(topic, reason)
+            recv[cell[0]] = t_ns
+            deliver(msg)
+
+        def on_stamped(msg) -> None:
+            # one clock reading for the message and its checks (see now_sec)
+            outer, self._clock_memo = self._clock_memo, [None]
+            try:
+                gated(msg)
+            finally:
+                self._clock_memo = outer
+        return on_stamped
 
     def _byte_receiver(self, msg_type, topic: str, on_msg: Callable[[Any], None], read,
                        recv: dict, cell: list) -> Callable[[bytes], None]:
@@ -801,8 +811,19 @@ class GncNode(Node):
         self._stamps.accept(topic, stamp_to_sec(stamp))
 
     def now_sec(self) -> float:
-        """Node clock in seconds (sim time when use_sim_time is true)."""
-        return self.get_clock().now().nanoseconds * 1e-9
+        """Node clock in seconds (sim time when use_sim_time is true).
+
+        Inside the callback of a stamped input (not /clock), the reading of its first
+        call: the time the message is handled at, for all its checks and its step alike
+        (rclpy's ``Clock.now`` builds a ``Time``, and one message read the clock up to five
+        times: 5 % of ``make demo``).
+        """
+        memo = self._clock_memo
+        if memo is None:
+            return self.get_clock().now().nanoseconds * 1e-9
+        if memo[0] is None:
+            memo[0] = self.get_clock().now().nanoseconds * 1e-9
+        return memo[0]
 
     # ----- diagnostics
     def diagnostic_status(self) -> tuple[int, str, dict[str, Any]]:

@@ -95,7 +95,8 @@ def make_odom(eta: np.ndarray, nu: np.ndarray, stamp: Time,
     m.child_frame_id = child_frame_id
     m.pose.pose.position.x = float(eta[0])
     m.pose.pose.position.y = float(eta[1])
-    m.pose.pose.orientation = quat_msg(phi, theta, float(eta[2]))
+    q = m.pose.pose.orientation         # filled in place: a new Quaternion costs 5 us
+    q.x, q.y, q.z, q.w = quat_xyzw(phi, theta, float(eta[2]))
     m.twist.twist.linear.x = float(nu[0])
     m.twist.twist.linear.y = float(nu[1])
     m.twist.twist.angular.z = float(nu[2])
@@ -111,7 +112,8 @@ def make_pose(eta: np.ndarray, stamp: Time, frame_id: str = MAP_NED) -> PoseStam
     m.header.frame_id = frame_id
     m.pose.position.x = float(eta[0])
     m.pose.position.y = float(eta[1])
-    m.pose.orientation = quat_msg(0.0, 0.0, float(eta[2]))
+    q = m.pose.orientation
+    q.x, q.y, q.z, q.w = quat_xyzw(0.0, 0.0, float(eta[2]))
     return m
 
 
@@ -130,12 +132,12 @@ def make_path(route, frame_id: str = MAP_NED) -> Path:
 
 def make_wrench(tau: np.ndarray, stamp: Time, frame_id: str = BASE_FRD) -> WrenchStamped:
     """WrenchStamped of a 3-DOF [X, Y, N] or 6-DOF tau."""
-    tau = np.asarray(tau, dtype=float)
-    if tau.shape == (3,):
-        tau = np.array([tau[0], tau[1], 0.0, 0.0, 0.0, tau[2]])
+    tau = np.asarray(tau, dtype=float).tolist()
+    if len(tau) == 3:
+        tau = [tau[0], tau[1], 0.0, 0.0, 0.0, tau[2]]
     m = WrenchStamped()
     m.header.stamp = stamp
     m.header.frame_id = frame_id
     (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
-     m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z) = (float(v) for v in tau)
+     m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z) = tau
     return m
