@@ -9,7 +9,9 @@
    processes, both measured here, one after the other; beside them the same four loop
    objects in one process without ROS (``DPStack``, the same trajectory bit for bit).
 2. The same through the ``scenario`` runner recording every topic into its bag (composed
-   with ``--composed``, and separate processes).
+   with ``--composed``, which is ``make demo``, and separate processes), and through the
+   batch runner (``python -m marine_gnc.runs.batch dp_demo``: the loop objects, no ROS, no
+   bag; the real-time factor of its loop as it prints it).
 3. Sensor-to-actuator latency on the wall clock, imu -> observer -> DP -> allocation ->
    actuators/command, as ``bench/bench_latency.py`` measures it (the driver plays the IMU
    and GNSS, stamped with the wall clock, and times every command back): the three nodes
@@ -147,6 +149,19 @@ def runner(composed: bool, duration: float, offset: int) -> dict:
     return s
 
 
+def batch(duration: float) -> dict:
+    """Run dp_demo through the batch runner (``python -m marine_gnc.runs.batch``: the loop
+    objects, no ROS, no bag); its summary (the RTF of its loop, as it prints it)."""
+    out = Path(tempfile.mkdtemp(prefix='bench_composed_batch_'))
+    t0 = time.monotonic()
+    subprocess.run([sys.executable, '-m', 'marine_gnc.runs.batch', 'dp_demo', '--output',
+                    str(out), '--duration', str(duration), '--quiet', '--no-plot'],
+                   env=_env(0), check=False, timeout=duration + 300, stdout=subprocess.DEVNULL)
+    s = json.loads((out / 'summary.json').read_text())
+    s['process_wall_s'] = round(time.monotonic() - t0, 1)
+    return s
+
+
 # --------------------------------------------------------------------------- latency
 def latency(rate: float, seconds: float, mode: str, offset: int) -> dict:
     """Latency samples (s) of imu -> ... -> actuators/command at ``rate`` Hz, and of the
@@ -227,11 +242,13 @@ def main() -> None:
     if 'runner' in only:
         s_sep = runner(False, args.duration, 3)
         s_comp = runner(True, args.duration, 4)
+        s_batch = batch(args.duration)
         r0 = s_sep['real_time_factor']
         print(f'  {"scenario runner recording every topic":52s} {"RTF":>7s} '
               f'{"/ 4 processes":>14s} {"wall s":>7s} {"misses":>6s} {"pass":>5s}')
         for name, s in (('4 node processes (baseline)', s_sep),
-                        ('--composed (one stack process)', s_comp)):
+                        ('--composed (one stack process): make demo', s_comp),
+                        ('batch runner (runs.batch: loop objects, no bag)', s_batch)):
             print(f'  {name:52s} {s["real_time_factor"]:7.1f} '
                   f'{s["real_time_factor"] / r0:14.2f} {s["process_wall_s"]:7.1f} '
                   f'{s.get("lockstep_misses")!s:>6s} {s.get("pass")!s:>5s}', flush=True)

@@ -304,13 +304,13 @@ def fix_wire(ne: np.ndarray, altitude: float, lat0: float, lon0: float) -> np.nd
     return fix_to_ned(lat, lon, alt, lat0, lon0)
 
 
-def covariance6(cov3: np.ndarray | None) -> list[float]:
-    """6x6 row-major ROS covariance with a 3x3 (x, y, yaw) block placed at (0, 1, 5)."""
-    if cov3 is None:
-        return [0.0] * 36
+def covariance6(cov3: np.ndarray | None) -> np.ndarray:
+    """6x6 row-major ROS covariance (36 floats) with a 3x3 (x, y, yaw) block placed at
+    (0, 1, 5); all zero for None."""
     C = np.zeros((6, 6))
-    C[np.ix_(DOF3, DOF3)] = cov3
-    return C.ravel().tolist()
+    if cov3 is not None:
+        C[np.ix_(DOF3, DOF3)] = cov3
+    return C.ravel()
 
 
 def ned_to_enu(points: Any) -> np.ndarray:

@@ -100,8 +100,11 @@ def make_odom(eta: np.ndarray, nu: np.ndarray, stamp: Time,
     m.twist.twist.linear.x = float(nu[0])
     m.twist.twist.linear.y = float(nu[1])
     m.twist.twist.angular.z = float(nu[2])
-    m.pose.covariance = covariance6(pose_cov)
-    m.twist.covariance = covariance6(twist_cov)
+    # an array: a list's 36 floats would be converted one by one (the default is zeros)
+    if pose_cov is not None:
+        m.pose.covariance = covariance6(pose_cov)
+    if twist_cov is not None:
+        m.twist.covariance = covariance6(twist_cov)
     return m
 
 
