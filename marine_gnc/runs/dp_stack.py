@@ -273,8 +273,7 @@ class DPStack:
                                               *self.datum_sim)
             self.trace.gnss.append((t, lat, lon, alt))
         q = frames.quat_xyzw(out.roll_pitch[0], out.roll_pitch[1], float(m.heading))
-        self.trace.imu.append((t,) + q + tuple(float(v) for v in m.rates)
-                              + tuple(float(v) for v in m.accel))
+        self.trace.imu.append((t,) + q + tuple(m.rates.tolist()) + tuple(m.accel.tolist()))
 
     def _fix_other_datum(self, ne, out) -> np.ndarray:
         lat, lon, alt = frames.ned_to_fix(ne[0], ne[1], out.gnss_altitude, *self.datum_sim)
@@ -301,13 +300,13 @@ class DPStack:
     def _allocate(self, t_tau: float, tau: np.ndarray, now: float) -> None:
         tau6 = np.array([tau[0], tau[1], 0.0, 0.0, 0.0, tau[2]])
         if self.record:
-            self.trace.tau.append((t_tau,) + tuple(float(x) for x in tau6))
+            self.trace.tau.append((t_tau,) + tuple(tau6.tolist()))
         try:
             res = self.alloc.on_tau(tau6, t_tau, now)
         except Refused as exc:
             self.refused.append(exc)
             res = None
-        for e in self._observe(self.observer.on_tau, CONTROL_TAU, tau6[[0, 1, 5]], t_tau):
+        for e in self._observe(self.observer.on_tau, CONTROL_TAU, tau, t_tau):
             self._control(e, now)
         if res is not None:
             self._command(res)
