@@ -3,7 +3,7 @@
     .venv/bin/python bench/profile_loop.py [--duration 600] [--only composed|batch]
 
 Profiles the loop of the two in-process ways to run ``dp_demo`` and prints, per part of the
-stack, its CPU time in ms per simulated second and its share:
+stack, its time in ms per simulated second and its share:
 
 - ``composed``: ``make demo`` (``scenario dp_demo --composed``: the four nodes and the
   recorder in one process, messages handed over in-process, every topic recorded), the
@@ -15,8 +15,10 @@ stack, its CPU time in ms per simulated second and its share:
 Each function's own time goes to the part its file belongs to (:data:`PARTS`, first match);
 that of a built-in (numpy, rclpy's C functions, ``float``), numpy's Python layer or the
 standard library goes to the parts of its callers, by the time spent in it for each.
-cProfile's overhead is per call, so the figures are about twice the loop's unprofiled cost
-and parts made of many small calls look dearer;
+cProfile's clock is the wall clock (``time.thread_time`` costs a system call a reading,
+which tripled the figures): run it on a quiet machine, or the time the process waits for a
+core shows up wherever it happened to be. Its overhead is per call, so the figures are
+about twice the loop's unprofiled cost and parts made of many small calls look dearer;
 the shares say where to look, the benchmarks (``bench_composed.py``, ``bench_pvs.py``) say
 how fast it is.
 """
@@ -136,7 +138,7 @@ def table(title: str, stats: pstats.Stats, duration: float) -> None:
     """Print the parts of one profile, dearest first."""
     parts = by_part(stats)
     total = sum(parts.values())
-    print(f'\n{title}: {total / duration * 1e3:.2f} ms CPU per simulated second (profiled)')
+    print(f'\n{title}: {total / duration * 1e3:.2f} ms per simulated second (profiled)')
     for name, s in sorted(parts.items(), key=lambda kv: -kv[1]):
         print(f'  {name:45s} {s / duration * 1e3:7.3f} ms/s  {100 * s / total:5.1f} %')
 
