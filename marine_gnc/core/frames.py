@@ -184,15 +184,16 @@ def odom_to_eta_nu(msg: Any) -> tuple[np.ndarray, np.ndarray]:
     ned = world_frame(msg.header.frame_id, 'an odometry')
     frd = body_frame(msg.child_frame_id, 'an odometry child frame')
     p = msg.pose.pose.position
-    pos = world_position(p.x, p.y, p.z, ned)
     _, _, psi = attitude_ned(msg.pose.pose.orientation, ned, frd)
     t = msg.twist.twist
-    lin = body_vector(t.linear.x, t.linear.y, t.linear.z, frd)
-    ang = body_vector(t.angular.x, t.angular.y, t.angular.z, frd)
-    eta = np.array([pos[0], pos[1], psi])
-    nu = np.array([lin[0], lin[1], ang[2]])
-    if not finite(eta, nu):
+    # world_position and body_vector in floats (no array for two of three components)
+    x, y = (p.x, p.y) if ned else (p.y, p.x)
+    u, v, r = (t.linear.x, t.linear.y, t.angular.z) if frd else \
+        (t.linear.x, -t.linear.y, -t.angular.z)
+    if not all(map(math.isfinite, (x, y, psi, u, v, r))):
         raise ValueError('non-finite pose or twist')
+    eta = np.array([x, y, psi])
+    nu = np.array([u, v, r])
     return eta, nu
 
 
@@ -304,13 +305,17 @@ def fix_wire(ne: np.ndarray, altitude: float, lat0: float, lon0: float) -> np.nd
     return fix_to_ned(lat, lon, alt, lat0, lon0)
 
 
+#: row-major positions of the (x, y, yaw) block in a 6x6 covariance
+_COV6_AT = np.array([6 * i + j for i in DOF3 for j in DOF3])
+
+
 def covariance6(cov3: np.ndarray | None) -> np.ndarray:
     """6x6 row-major ROS covariance (36 floats) with a 3x3 (x, y, yaw) block placed at
     (0, 1, 5); all zero for None."""
-    C = np.zeros((6, 6))
+    C = np.zeros(36)
     if cov3 is not None:
-        C[np.ix_(DOF3, DOF3)] = cov3
-    return C.ravel()
+        C[_COV6_AT] = np.asarray(cov3, dtype=float).ravel()
+    return C
 
 
 def ned_to_enu(points: Any) -> np.ndarray:
