@@ -17,7 +17,10 @@ and normalize Qc_s to a unit largest entry (Q_d is linear in Qc).
 
 The heading enters the observer models only through the rotation R(psi) of the North/East
 pairs; :func:`rot2_split` gives the decomposition of a rotated diagonal pair that both
-observers use where the horizontal noise or gain is not isotropic.
+observers use where the horizontal noise or gain is not isotropic, and
+:func:`rotation_basis` that of a whole rotated matrix S X S^T into fixed matrices weighted
+by 1, cos psi, sin psi and their products (:func:`rotation_weights`), so that a cached
+discretization is rotated to the heading with one product.
 
 Pure numpy/scipy, no ROS.
 """
@@ -27,7 +30,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import dataclass, field
 import math
-from typing import Callable, Hashable, TypeVar
+from typing import Callable, Hashable, Sequence, TypeVar
 
 import numpy as np
 from scipy.linalg import expm
@@ -143,6 +146,61 @@ def rot2_split(a: float, b: float, psi: float) -> tuple[float, float, float]:
     """
     d = 0.5 * (a - b)
     return 0.5 * (a + b), d * math.cos(2.0 * psi), -d * math.sin(2.0 * psi)
+
+
+def rotation_weights(psi: float) -> np.ndarray:
+    """The weights w(psi) = (1, c, s, c^2, s^2, c s), c = cos psi, s = sin psi, of the
+    matrices of :func:`rotation_basis`."""
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array((1.0, c, s, c * c, s * s, c * s))
+
+
+def rotation_basis(X: np.ndarray, pairs: Sequence[tuple[int, int]],
+                   both_sides: bool = True) -> np.ndarray:
+    """The six matrices X_k of S X S^T = sum_k w_k(psi) X_k (or of S X: ``both_sides`` False).
+
+    S = S(psi) is the identity with the 2x2 rotation R(psi) = [[c, -s], [s, c]] on each
+    index pair (i, j) of ``pairs`` (S[i, i] = S[j, j] = c, S[i, j] = -s, S[j, i] = s), and
+    w = :func:`rotation_weights`. With S = S_0 + c S_c + s S_s (S_0 the identity off the
+    pairs, S_c on them, S_s the +-1 of the sines):
+
+        S X S^T = S_0 X S_0^T + c (S_c X S_0^T + S_0 X S_c^T) + s (S_s X S_0^T + S_0 X S_s^T)
+                  + c^2 S_c X S_c^T + s^2 S_s X S_s^T + c s (S_c X S_s^T + S_s X S_c^T),
+
+    an identity, and each X_k is X with entries picked and signed (each row of S_0, S_c,
+    S_s has at most one +-1; the c s term adds two such entries). Rotating a fixed matrix
+    to a heading is then one vector-matrix product of w with the stacked X_k instead of two
+    matrix products per matrix: the observers rotate their cached vessel-parallel
+    discretization to the measured heading every step.
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        n x m matrix (n x n when ``both_sides``).
+    pairs : sequence of (int, int)
+        The rotated index pairs (disjoint).
+    both_sides : bool
+        S X S^T (True) or S X (False: only the c and s weights are used).
+
+    Returns
+    -------
+    numpy.ndarray
+        6 x n x m, the X_k in the order of the weights.
+    """
+    n = X.shape[0]
+    S0, Sc, Ss = np.eye(n), np.zeros((n, n)), np.zeros((n, n))
+    for i, j in pairs:
+        S0[i, i] = S0[j, j] = 0.0
+        Sc[i, i] = Sc[j, j] = 1.0
+        Ss[i, j], Ss[j, i] = -1.0, 1.0
+    if not both_sides:
+        Z = np.zeros_like(X)
+        return np.stack((S0 @ X, Sc @ X, Ss @ X, Z, Z, Z))
+
+    def side(L, Rt):
+        return L @ X @ Rt.T
+    return np.stack((side(S0, S0), side(Sc, S0) + side(S0, Sc), side(Ss, S0) + side(S0, Ss),
+                     side(Sc, Sc), side(Ss, Ss), side(Sc, Ss) + side(Ss, Sc)))
 
 
 def design_model(M, D, antenna) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -26,9 +26,12 @@ on the bias, and
     Q_d = int_0^dt e^{As} Qc e^{A^T s} ds = S [int_0^dt e^{A_0 s} (S^T Qc S) e^{A_0^T s} ds] S^T.
 
 - Isotropic bias noise (q_N = q_E, the default): S^T Qc S = Qc, so Q_d = S Q_d0 S^T with one
-  cached Van Loan Q_d0. This is 6-8 times cheaper than the two matrix exponentials (Van Loan
-  30x30, augmented 18x18) the direct way needs every step (bench/bench_kalman.py: about
-  10 us against 60-85 us).
+  cached Van Loan Q_d0. The rotation itself is one product per step: S X S^T is a fixed
+  combination of 1, cos psi, sin psi and their squares and product
+  (:func:`marine_gnc.estimation.common.rotation_basis`), so Phi, Q_d and Gamma come from the
+  six cached basis matrices of Phi_0, Q_d0 and Gamma_0 weighted by those five numbers. This
+  is far cheaper than the two matrix exponentials (Van Loan 30x30, augmented 18x18) the
+  direct way needs every step, and than the products with S (bench/bench_kalman.py).
 - q_N != q_E: the bias block of S^T Qc S is R^T diag(q_N, q_E) R = m I + d (cos 2psi J -
   sin 2psi K) (:func:`marine_gnc.estimation.common.rot2_split`), and Q_d is linear in Qc, so
   Q_d0(psi) = Q_d0(Qc with m on both axes) + d cos 2psi Q_J - d sin 2psi Q_K with the Van
@@ -62,7 +65,8 @@ from scipy.linalg import expm
 from scipy.stats import chi2
 
 from marine_gnc.estimation.common import (cached, MeasurementCounters, PositionWatch,
-                                          rot2_split, scaled_expm, scaled_van_loan)
+                                          rot2_split, rotation_basis, rotation_weights,
+                                          scaled_expm, scaled_van_loan)
 from marine_gnc.core.kinematics import ssa
 from marine_gnc.core.validation import finite_array, finite_scalar, vec3
 
@@ -79,6 +83,8 @@ _POS_H[0, 3] = _POS_H[0, 6] = 1.0     # y_N = N + N_w
 _POS_H[1, 4] = _POS_H[1, 7] = 1.0     # y_E = E + E_w
 _HDG_H = np.zeros((1, NX))
 _HDG_H[0, 5] = _HDG_H[0, 8] = 1.0     # y_psi = psi + psi_w
+#: the index pairs S = blockdiag(I_6, R(psi), R(psi), I_3) rotates (eta and bias North/East)
+_ROTATED = ((6, 7), (9, 10))
 
 
 @dataclass
@@ -237,6 +243,7 @@ class DPKalmanFilter(PositionWatch):
         self.params = (params or KalmanParams()).validated()
         self._build_model()
         self._cache: OrderedDict = OrderedDict()
+        self._last_step: tuple = (None, None)      # (step key, basis) of :meth:`_discrete`
         self._S = np.eye(NX)
         self.kf = KalmanFilter(dim_x=NX, dim_z=3, dim_u=3)
         self.kf.x = np.zeros(NX)
@@ -294,12 +301,25 @@ class DPKalmanFilter(PositionWatch):
         P0[NU, NU] = np.diag([p.init_velocity_std ** 2] * 2 + [(p.init_velocity_std / 50) ** 2])
         self.P0 = P0
 
-    def _discrete(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Phi_0, Gamma_0, Q_d0 of the vessel-parallel model for step dt (LRU-cached)."""
+    def _discrete(self, dt: float) -> np.ndarray:
+        """The heading basis of Phi, Q_d and Gamma for step dt (LRU-cached): 6 x 495, row k
+        the matrices X_k of :func:`rotation_basis` of Phi_0, Q_d0 and Gamma_0 of the
+        vessel-parallel model, flattened side by side (225 + 225 + 45 columns).
+
+        The last step length's basis is kept beside the cache: the loops step by the same
+        dt nearly every time, and the cache look-up cost more than the rotation's product.
+        """
+        key = round(dt * 1e9)
+        if key == self._last_step[0]:
+            return self._last_step[1]
+
         def make():
             Phi, Qd = van_loan(self._A0, self._Qc, dt)
-            return Phi, zoh_input(self._A0, self._B, dt), Qd
-        return cached(self._cache, round(dt * 1e9), make)
+            parts = (rotation_basis(Phi, _ROTATED), rotation_basis(Qd, _ROTATED),
+                     rotation_basis(zoh_input(self._A0, self._B, dt), _ROTATED, False))
+            return np.concatenate([b.reshape(6, -1) for b in parts], axis=1)
+        self._last_step = (key, cached(self._cache, key, make))
+        return self._last_step[1]
 
     def _discrete_general(self, dt: float) -> tuple[np.ndarray, ...]:
         """Phi_0, Gamma_0 and the Van Loan integrals Q_m, Q_J, Q_K for q_N != q_E (cached).
@@ -329,12 +349,16 @@ class DPKalmanFilter(PositionWatch):
         Q_m + d cos 2psi Q_J - d sin 2psi Q_K, d = (q_N - q_E) / 2 (exact by linearity of
         Q_d in Qc, see the module notes).
         """
-        if not self._isotropic:
-            Phi0, Gam0, Qm, QJ, QK = self._discrete_general(dt)
-            _, wJ, wK = rot2_split(self._q_bh[0], self._q_bh[1], psi)
-            Qd0 = Qm + wJ * QJ + wK * QK
-        else:
-            Phi0, Gam0, Qd0 = self._discrete(dt)
+        if self._isotropic:
+            # one product with the cached basis instead of the five products S Phi_0 S^T,
+            # S Q_d0 S^T, S Gamma_0 and the symmetrization of Q_d: 1.9 us against 7.5 us a
+            # call (timeit, best of 7, discretize(0.1, 0.3) of the default filter)
+            out = np.dot(rotation_weights(psi), self._discrete(dt))
+            return (out[:225].reshape(NX, NX), out[450:].reshape(NX, 3),
+                    out[225:450].reshape(NX, NX))
+        Phi0, Gam0, Qm, QJ, QK = self._discrete_general(dt)
+        _, wJ, wK = rot2_split(self._q_bh[0], self._q_bh[1], psi)
+        Qd0 = Qm + wJ * QJ + wK * QK
         c, s = math.cos(psi), math.sin(psi)
         S = self._S
         S[6, 6] = S[7, 7] = S[9, 9] = S[10, 10] = c

@@ -12,6 +12,9 @@ written out directly in NED with R(psi) (no vessel-parallel coordinates, no rota
   inputs and injection masks against scipy's ``solve_ivp`` (DOP853, rtol 1e-13) of the NED
   observer ODE (Fossen (2011) (11.128)-(11.132) with the WF model of §11.3.6).
 
+The cached path rotates its discretization to the heading with the basis of
+``rotation_basis``; that basis is checked against S X S^T for random matrices.
+
 Relative errors are per block of the state (one physical unit per block; a block whose
 reference is exactly zero is compared with the largest entry after scaling the bias to an
 acceleration). With the default (isotropic) parameters both observers must give bitwise what
@@ -26,6 +29,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
+from marine_gnc.estimation.common import rotation_basis, rotation_weights
 from marine_gnc.estimation.kalman import DPKalmanFilter, KalmanParams, wave_model
 from marine_gnc.estimation.passive import PassiveObserver, PassiveParams, passive_gains
 from marine_gnc.core.kinematics import Rz, ssa
@@ -152,6 +156,26 @@ def test_kalman_general_path_agrees_with_cached_path_when_isotropic():
         a, b = f.discretize(dt, psi), g.discretize(dt, psi)
         for x, y in zip(a, b):
             assert _block_rel(x, y, cols=x.shape[1] == 15) < 1e-12
+
+
+def test_rotation_basis_gives_the_rotated_matrix():
+    """sum_k w_k(psi) X_k = S X S^T (and S X) for random X and headings, to round-off."""
+    rng = np.random.default_rng(3)
+    pairs = ((6, 7), (9, 10))
+    worst = 0.0
+    for _ in range(50):
+        psi = float(rng.uniform(-4.0, 4.0))
+        c, s = math.cos(psi), math.sin(psi)
+        S = np.eye(15)
+        for i, j in pairs:
+            S[i, i] = S[j, j] = c
+            S[i, j], S[j, i] = -s, s
+        X, G = rng.standard_normal((15, 15)), rng.standard_normal((15, 3))
+        w = rotation_weights(psi)
+        for got, ref in ((np.tensordot(w, rotation_basis(X, pairs), 1), S @ X @ S.T),
+                         (np.tensordot(w, rotation_basis(G, pairs, False), 1), S @ G)):
+            worst = max(worst, np.abs(got - ref).max() / np.abs(ref).max())
+    assert worst < 1e-15
 
 
 # ----------------------------------------------------------------------------- passive
