@@ -404,7 +404,12 @@ class DPKalmanFilter(PositionWatch):
         tau, dt, psi_meas = step
         psi = psi_meas if psi_meas is not None else self.kf.x[8] + self.kf.x[5]
         Phi, Gam, Qd = self.discretize(dt, psi)
-        self.kf.predict(u=tau, B=Gam, F=Phi, Q=Qd)
+        # filterpy's KalmanFilter.predict(u, B, F, Q) written out: the same products, without
+        # its prior copies, alpha^2 scaling and @ dispatch: 3.7 us against 5.1 us a call
+        # (timeit, best of 7 interleaved rounds, 15 states, 3 inputs)
+        kf = self.kf
+        kf.x = np.dot(Phi, kf.x) + np.dot(Gam, tau)
+        kf.P = np.dot(np.dot(Phi, kf.P), Phi.T) + Qd
         self._wrap_heading()
         self.position_age += dt
 

@@ -322,3 +322,18 @@ def test_bad_model_raises():
         DPKalmanFilter(-v.M, v.D)
     with pytest.raises(ValueError):
         DPKalmanFilter(v.M, v.D, antenna=[np.nan, 0.0])
+
+
+def test_tau_check_fast_path_keeps_the_full_checks_outcome():
+    """A float64 3-vector with a finite sum passes as it is; one whose sum overflows is
+    still finite and accepted; non-finite or wrong-shape ones raise as before."""
+    v = load_vessel()
+    f = DPKalmanFilter(v.M, v.D)
+    f.update_position([0.0, 0.0], 0.0)
+    f.predict(np.array([1e308, 1e308, 0.0]), 0.1, 0.0)
+    for bad in (np.array([np.inf, -np.inf, 0.0]), np.array([1.0, np.nan, 0.0]),
+                np.zeros(4), np.zeros(3, dtype=np.float32) * np.nan):
+        x = f.x
+        with pytest.raises(ValueError):
+            f.predict(bad, 0.1, 0.0)
+        np.testing.assert_array_equal(f.x, x)
