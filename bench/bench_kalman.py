@@ -8,8 +8,10 @@ Run: ``.venv/bin/python bench/bench_kalman.py``. All figures come from the same 
 - ``baseline``: filterpy ``KalmanFilter`` with fixed F, B, Q, H, R of the same size
   (15 states, 3 inputs, 3 measurements): ``predict(u)`` + ``update(z)``.
 - ``same work``: the same filterpy filter doing what ``dp`` does with fixed matrices, predict
-  plus a 1-row (heading) and a 2-row (position) update: the difference to ``dp`` is the cost
-  of the heading rotation, the gates and the input checks.
+  plus a 1-row (heading) and a 2-row (position) update. ``dp`` does more (the heading
+  rotation, the gates, the input checks) and is still cheaper: its updates are the Joseph
+  form written out for H = E_a + E_b (:func:`marine_gnc.estimation.kalman.joseph_update`),
+  not filterpy's general one.
 - ``expm``: what the frozen-heading model would cost if discretized the direct way, two
   matrix exponentials (Van Loan for Q_d, augmented for Gamma) of the 15-state model per step,
   not counting the filter itself, against ``rotate``: the cached vessel-parallel

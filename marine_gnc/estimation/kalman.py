@@ -44,10 +44,16 @@ on the bias, and
 Nothing else is rotated: the WF states are in NED with their own (any diagonal) noise, the
 velocity noise is in BODY and the bias time constant is the same in all DOF.
 
-The filter itself is filterpy's :class:`filterpy.kalman.KalmanFilter` (predict with tau as
-input, Joseph-form update); this module adds what filterpy does not have: separate position
-and heading updates at their own rates, a wrapped heading innovation, the GNSS lever arm,
-chi-square innovation gating and dead-reckoning book-keeping.
+The filter's state and covariance live in a filterpy :class:`filterpy.kalman.KalmanFilter`
+(``kf.x``, ``kf.P``). Its steps are written out here where that is measurably cheaper, each
+with the figure where it is done: the prediction (filterpy's products without its prior
+copies) and the Joseph-form measurement updates (:func:`joseph_update`,
+:func:`joseph_update_scalar`: H is a sum of unit rows, so (I - K H) P (I - K H)^T + K R K^T
+is a few rank-m corrections instead of filterpy's general inverse, n x n products and deep
+copies; the same in exact arithmetic, test/unit/test_kalman.py compares them). This module
+adds what filterpy does not have: separate position and heading updates at their own rates,
+a wrapped heading innovation, the GNSS lever arm, chi-square innovation gating and
+dead-reckoning book-keeping.
 
 Pure numpy/scipy/filterpy, no ROS.
 """
@@ -78,11 +84,9 @@ BIAS = slice(9, 12)
 NU = slice(12, 15)
 NX = 15
 
-_POS_H = np.zeros((2, NX))
-_POS_H[0, 3] = _POS_H[0, 6] = 1.0     # y_N = N + N_w
-_POS_H[1, 4] = _POS_H[1, 7] = 1.0     # y_E = E + E_w
-_HDG_H = np.zeros((1, NX))
-_HDG_H[0, 5] = _HDG_H[0, 8] = 1.0     # y_psi = psi + psi_w
+#: the measurement matrices H = E_a + E_b as the row pairs (a, b) (:func:`joseph_update`)
+POSITION_ROWS = (slice(6, 8), slice(3, 5))     # y_N = N + N_w, y_E = E + E_w
+HEADING_ROWS = (8, 5)                          # y_psi = psi + psi_w
 #: the index pairs S = blockdiag(I_6, R(psi), R(psi), I_3) rotates (eta and bias North/East)
 _ROTATED = ((6, 7), (9, 10))
 
@@ -219,6 +223,95 @@ def zoh_input(A: np.ndarray, B: np.ndarray, dt: float) -> np.ndarray:
     return expm(C * dt)[:n, n:]
 
 
+def innovation_nis(y: np.ndarray, S: np.ndarray) -> float:
+    """The normalized innovation squared y^T S^-1 y for a 2-vector y and 2x2 S.
+
+    Written out on Python floats: np.linalg.solve costs more than the rest of the gate at
+    this size (the 1-row NIS is y^2 / s).
+    """
+    (s00, s01), (s10, s11) = S.tolist()
+    y0, y1 = y.tolist()
+    return (s11 * y0 * y0 - (s01 + s10) * y0 * y1 + s00 * y1 * y1) / (s00 * s11 - s01 * s10)
+
+
+def joseph_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, c: np.ndarray, S: np.ndarray,
+                  rows: tuple[slice, slice]) -> tuple[np.ndarray, np.ndarray]:
+    """Kalman measurement update in Joseph form for two rows H = E_a + E_b.
+
+    x+ = x + K y and P+ = (I - K H) P (I - K H)^T + K R K^T with K = P H^T S^-1, written
+    out as rank-2 corrections (O(n^2 m) for m rows):
+
+        P+ = P - K (H P) - (P H^T) K^T + K S K^T,      S = H P H^T + R,
+
+    equal in exact arithmetic for any gain and any P, without the n x n products of I - K H.
+    For this H (E_a the rows of the identity at a), H P = P[a] + P[b] and
+    P H^T = P[:, a] + P[:, b].
+
+    Written here instead of filterpy's ``KalmanFilter.update(z, R, H)``, which forms the
+    same Joseph form with a general inverse of S, the two n x n products with I - K H and
+    deep copies: 5.1 us against 12.7 us for the 2-row update of 15 states (timeit, best of
+    7 interleaved rounds, gate excluded); test/unit/test_kalman.py checks that the two agree
+    to round-off.
+
+    Parameters
+    ----------
+    x, P : numpy.ndarray
+        State (n) and covariance (n x n).
+    y : numpy.ndarray
+        Innovation z - H x (2).
+    c, S : numpy.ndarray
+        P H^T (n x 2) and H P H^T + R (2 x 2), as the gate computed them.
+    rows : (slice, slice)
+        a and b.
+
+    Returns
+    -------
+    (x+, P+) : numpy.ndarray
+        New arrays; x and P are not changed.
+    """
+    a, b = rows
+    (s00, s01), (s10, s11) = S.tolist()
+    det = s00 * s11 - s01 * s10
+    K = np.dot(c, np.array(((s11 / det, -s01 / det), (-s10 / det, s00 / det))))     # c S^-1
+    r = P[a] + P[b]                                                  # H P
+    P_new = P + np.dot(K, np.dot(S, K.T) - r) - np.dot(c, K.T)
+    return x + np.dot(K, y), P_new
+
+
+def joseph_update_scalar(x: np.ndarray, P: np.ndarray, y: float, c: np.ndarray, s: float,
+                         rows: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`joseph_update` for one row H = e_i^T + e_j^T, on vectors and a scalar S.
+
+    P+ = P + k (s k - r)^T - c k^T with k = c / s and r = H P = P[i] + P[j], the two outer
+    products as one n x 2 by 2 x n product (3.0 us against 3.7 us for two broadcast outer
+    products, timeit). Instead of filterpy's ``KalmanFilter.update`` (see
+    :func:`joseph_update`): 4.1 us against 11.8 us for 15 states (timeit, best of 7
+    interleaved rounds, gate excluded).
+
+    Parameters
+    ----------
+    x, P : numpy.ndarray
+        State (n) and covariance (n x n).
+    y : float
+        Innovation z - H x, wrapped where the measurement is an angle.
+    c : numpy.ndarray
+        P H^T (n).
+    s : float
+        H P H^T + R.
+    rows : (int, int)
+        i and j.
+
+    Returns
+    -------
+    (x+, P+) : numpy.ndarray
+        New arrays; x and P are not changed.
+    """
+    i, j = rows
+    k = c / s
+    r = P[i] + P[j]                                                  # H P
+    return x + k * y, P + np.dot(np.array((k, -c)).T, np.array((s * k - r, k)))
+
+
 class DPKalmanFilter(PositionWatch):
     """15-state DP Kalman filter with wave filtering, bias and gating (Fossen (2011) §11.3.6).
 
@@ -255,7 +348,7 @@ class DPKalmanFilter(PositionWatch):
         self._gate = {1: chi2.ppf(self.params.gate_probability, 1),
                       2: chi2.ppf(self.params.gate_probability, 2)}
         self._R_pos = np.eye(2) * self.params.position_std ** 2
-        self._R_hdg = np.array([[self.params.heading_std ** 2]])
+        self._R_hdg = self.params.heading_std ** 2
 
     # ------------------------------------------------------------------ model
     def _build_model(self) -> None:
@@ -413,39 +506,27 @@ class DPKalmanFilter(PositionWatch):
         self._wrap_heading()
         self.position_age += dt
 
-    def _gated_update(self, kind: str, z: np.ndarray, H: np.ndarray, R: np.ndarray,
-                      wrap: bool) -> bool:
-        """Chi-square gate, then filterpy's Joseph-form update. Returns True if accepted."""
-        x = self.kf.x
-        y = z - H @ x
-        if wrap:
-            y[0] = ssa(y[0])
-        S = H @ self.kf.P @ H.T + R
-        # NIS y^T S^-1 y written out for the 1x1 and 2x2 S: np.linalg.solve costs more than
-        # the rest of the gate at this size
-        if len(y) == 1:
-            nis = y[0] * y[0] / S[0, 0]
-        else:
-            det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
-            nis = (S[1, 1] * y[0] * y[0] - (S[0, 1] + S[1, 0]) * y[0] * y[1]
-                   + S[0, 0] * y[1] * y[1]) / det
-        nis = float(nis)
-        c = self.counters
-        setattr(c, f'last_{kind}_nis', nis)
-        if not nis <= self._gate[len(y)]:
-            setattr(c, f'{kind}_rejected', getattr(c, f'{kind}_rejected') + 1)
-            c._consecutive[kind] += 1
-            n = self.params.max_consecutive_rejections
-            if n and c._consecutive[kind] >= n:
-                self._reset(kind, z)
-                return True
-            return False
-        c._consecutive[kind] = 0
-        setattr(c, f'{kind}_accepted', getattr(c, f'{kind}_accepted') + 1)
-        # filterpy computes z - Hx itself: hand it the wrapped innovation through z.
-        self.kf.update(H @ x + y, R=R, H=H)
-        self._wrap_heading()
-        return True
+    def _passes(self, kind: str, nis: float, dim: int) -> bool:
+        """Record the NIS of a ``kind`` measurement and count whether it passes the
+        chi-square gate of ``dim`` degrees of freedom."""
+        counts = self.counters
+        setattr(counts, f'last_{kind}_nis', nis)
+        if nis <= self._gate[dim]:
+            counts._consecutive[kind] = 0
+            setattr(counts, f'{kind}_accepted', getattr(counts, f'{kind}_accepted') + 1)
+            return True
+        setattr(counts, f'{kind}_rejected', getattr(counts, f'{kind}_rejected') + 1)
+        counts._consecutive[kind] += 1
+        return False
+
+    def _rejected(self, kind: str, z: np.ndarray) -> bool:
+        """After a rejection: True when it was one too many in a row and the state was reset
+        to the measurement z, else False."""
+        n = self.params.max_consecutive_rejections
+        if n and self.counters._consecutive[kind] >= n:
+            self._reset(kind, z)
+            return True
+        return False
 
     def _wrap_heading(self) -> None:
         """Keep psi in [-pi, pi) (ssa only when needed: it is the costly part for a scalar)."""
@@ -488,10 +569,19 @@ class DPKalmanFilter(PositionWatch):
         z, psi_meas, first = self._position_fix(p_ant_ned, psi_meas)
         if first:
             return True
-        ok = self._gated_update('position', z, _POS_H, self._R_pos, wrap=False)
-        if ok:
-            self.position_age = 0.0
-        return ok
+        kf = self.kf
+        a, b = POSITION_ROWS
+        y = z - (kf.x[a] + kf.x[b])                 # z - H x
+        c = kf.P[:, a] + kf.P[:, b]                 # P H^T
+        S = c[a] + c[b] + self._R_pos               # H P H^T + R
+        if not self._passes('position', innovation_nis(y, S), 2):
+            if not self._rejected('position', z):
+                return False
+        else:
+            kf.x, kf.P = joseph_update(kf.x, kf.P, y, c, S, POSITION_ROWS)
+            self._wrap_heading()
+        self.position_age = 0.0
+        return True
 
     def update_heading(self, psi: float) -> bool:
         """Measurement update with a heading (rad, from North, clockwise); innovation wrapped.
@@ -502,7 +592,17 @@ class DPKalmanFilter(PositionWatch):
         psi = finite_scalar('psi', psi)
         if not self.initialized:
             return False
-        return self._gated_update('heading', np.array([psi]), _HDG_H, self._R_hdg, wrap=True)
+        kf = self.kf
+        x, P = kf.x, kf.P
+        i, j = HEADING_ROWS
+        y = ssa(psi - (x.item(i) + x.item(j)))      # z - H x, wrapped
+        c = P[:, i] + P[:, j]                       # P H^T
+        s = c.item(i) + c.item(j) + self._R_hdg     # H P H^T + R
+        if not self._passes('heading', y * y / s, 1):
+            return self._rejected('heading', np.array([psi]))
+        kf.x, kf.P = joseph_update_scalar(x, P, y, c, s, HEADING_ROWS)
+        self._wrap_heading()
+        return True
 
     # -------------------------------------------------------------- estimates
     @property

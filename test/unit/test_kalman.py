@@ -10,6 +10,7 @@ heading (10 Hz, 0.1 deg) measurements. The filter runs at 10 Hz.
 import math
 
 import control
+from filterpy.kalman import KalmanFilter
 import numpy as np
 import pytest
 from scipy.integrate import quad_vec
@@ -322,6 +323,62 @@ def test_bad_model_raises():
         DPKalmanFilter(-v.M, v.D)
     with pytest.raises(ValueError):
         DPKalmanFilter(v.M, v.D, antenna=[np.nan, 0.0])
+
+
+# ------------------------------------------------------------ the written-out update
+def _filterpy_update(x, P, y, H, R):
+    """filterpy's KalmanFilter.update (Joseph form) with the innovation y handed in as z."""
+    kf = KalmanFilter(dim_x=15, dim_z=H.shape[0])
+    kf.x, kf.P = x.copy(), P.copy()
+    kf.update(H @ x + y, R=R, H=H)
+    if not -math.pi <= kf.x[8] < math.pi:
+        kf.x[8] = ssa(kf.x[8])
+    return kf.x, kf.P
+
+
+@pytest.mark.parametrize('kind', ['heading', 'position'])
+def test_written_out_update_equals_filterpys(kind):
+    """update_heading / update_position (the Joseph form written out for H = E_a + E_b)
+    give filterpy's Joseph-form update to round-off: random SPD P, accepted innovations,
+    headings across +-pi so that the heading innovation is wrapped."""
+    rng = np.random.default_rng(11)
+    v = load_vessel()
+    H = np.zeros((1, 15) if kind == 'heading' else (2, 15))
+    if kind == 'heading':
+        H[0, 5] = H[0, 8] = 1.0
+    else:
+        H[0, 3] = H[0, 6] = H[1, 4] = H[1, 7] = 1.0
+    worst_x = worst_P = 0.0
+    wrapped = 0
+    for _ in range(200):
+        f = DPKalmanFilter(v.M, v.D)
+        f.update_position([0.0, 0.0], 0.0)
+        A = rng.standard_normal((15, 15)) * 10 ** rng.uniform(-1.5, 0.5, 15)[:, None]
+        P = A @ A.T + 1e-4 * np.eye(15)
+        x = rng.standard_normal(15)
+        x[8] = rng.choice([-1.0, 1.0]) * (math.pi - rng.uniform(0.0, 0.05))
+        f.kf.x, f.kf.P = x.copy(), P.copy()
+        R = np.array([[f.params.heading_std ** 2]]) if kind == 'heading' else \
+            np.eye(2) * f.params.position_std ** 2
+        L = np.linalg.cholesky(H @ P @ H.T + R)
+        y = L @ rng.uniform(-1.5, 1.5, H.shape[0])         # NIS below the 0.9999 gate
+        if kind == 'heading':
+            psi = ssa(float(H[0] @ x + y[0]))
+            wrapped += abs(psi - H[0] @ x) > math.pi
+            assert f.update_heading(psi)
+            y = np.array([ssa(psi - H[0] @ x)])
+        else:
+            assert f.update_position(H @ x + y, 0.0)
+        x_ref, P_ref = _filterpy_update(x, P, y, H, R)
+        # relative to the prior standard deviations: each state in its own scale
+        sd = np.sqrt(np.diag(P))
+        worst_x = max(worst_x, (np.abs(f.kf.x - x_ref) / sd).max())
+        worst_P = max(worst_P, (np.abs(f.kf.P - P_ref) / np.outer(sd, sd)).max())
+        assert f.counters.resets == 0
+    print(f'\n{kind}: largest difference to filterpy in prior standard deviations: '
+          f'x {worst_x:.2g}, P {worst_P:.2g} ({wrapped} wrapped innovations)')
+    assert worst_x < 1e-12 and worst_P < 1e-12
+    assert kind == 'position' or wrapped > 50
 
 
 def test_tau_check_fast_path_keeps_the_full_checks_outcome():
