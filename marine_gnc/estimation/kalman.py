@@ -84,6 +84,9 @@ BIAS = slice(9, 12)
 NU = slice(12, 15)
 NX = 15
 
+#: flat indices in P of P_eta and P_nu, row by row (:meth:`DPKalmanFilter.published`)
+_PUBLISHED_COV = np.array([i * NX + j for blk in (ETA, NU)
+                           for i in range(NX)[blk] for j in range(NX)[blk]])
 #: the measurement matrices H = E_a + E_b as the row pairs (a, b) (:func:`joseph_update`)
 POSITION_ROWS = (slice(6, 8), slice(3, 5))     # y_N = N + N_w, y_E = E + E_w
 HEADING_ROWS = (8, 5)                          # y_psi = psi + psi_w
@@ -656,6 +659,17 @@ class DPKalmanFilter(PositionWatch):
     def P_eta_w(self) -> np.ndarray:
         """3x3 covariance of eta_w."""
         return self.kf.P[XI2, XI2].copy()
+
+    def published(self) -> np.ndarray:
+        """What an estimate publishes, as one vector of 30: eta_w, eta (psi wrapped as in
+        :attr:`eta`), bias, nu, then P_eta and P_nu row by row.
+
+        Two copies (x[3:15] and one ``take`` of P) for the six of the properties: the
+        observer loop publishes it every IMU tick and checks it once for finite values.
+        """
+        out = np.concatenate((self.kf.x[XI2.start:], self.kf.P.take(_PUBLISHED_COV)))
+        out[5] = ssa(out[5])
+        return out
 
     def state_dict(self) -> dict:
         """Diagnostics: counters, position age, dead-reckoning flag, last NIS values."""

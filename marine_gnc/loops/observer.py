@@ -40,7 +40,6 @@ import numpy as np
 from marine_gnc.estimation.kalman import DPKalmanFilter, KalmanParams
 from marine_gnc.estimation.passive import PassiveObserver, PassiveParams
 from marine_gnc.estimation.signal_checks import FrozenSignal
-from marine_gnc.core.frames import finite as _finite
 from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.loops.base import HoldOne, Loop, OK, Refused, Status, WARN, Watchdog
 #: input names (the node's topic names)
@@ -75,6 +74,11 @@ def _counts(s: dict) -> dict:
         'heading_outliers': s['heading_rejected'],
         'resets': s['resets'],
     }
+
+
+#: what an estimate publishes, in the order of the one vector an estimator configuration's
+#: ``published`` gives: eta_w, eta, bias, nu (3 each), then P_eta and P_nu (3x3, row by row)
+PUBLISHED = ('eta_w', 'eta', 'bias', 'nu', 'P_eta', 'P_nu')
 
 
 # --------------------------------------------------------------------------- estimators
@@ -136,6 +140,11 @@ class Kalman:
         new.kf.x, new.kf.P = old.kf.x.copy(), old.kf.P.copy()
         new.initialized, new.position_age = old.initialized, old.position_age
         new.counters = old.counters
+
+    @staticmethod
+    def published(estimator: DPKalmanFilter) -> np.ndarray:
+        """The filter's estimate as one vector (:data:`PUBLISHED`)."""
+        return estimator.published()
 
     @staticmethod
     def diagnostics(estimator: DPKalmanFilter) -> dict:
@@ -215,6 +224,12 @@ class Passive:
         new._y = old._y.copy()
         new.initialized, new.position_age = old.initialized, old.position_age
         new.heading_age, new.counters = old.heading_age, old.counters
+
+    @staticmethod
+    def published(estimator: PassiveObserver) -> np.ndarray:
+        """The observer's estimate as one vector (:data:`PUBLISHED`)."""
+        e = estimator
+        return np.concatenate((e.eta_w, e.eta, e.bias, e.nu, e.P_eta.ravel(), e.P_nu.ravel()))
 
     @staticmethod
     def diagnostics(estimator: PassiveObserver) -> dict:
@@ -590,16 +605,18 @@ class ObserverLoop(Loop):
         f = self._est
         if not f.initialized:
             return None
-        eta, nu, b, eta_w = f.eta, f.nu, f.bias, f.eta_w
-        P_eta, P_nu = f.P_eta, f.P_nu
-        if not _finite(eta, nu, b, eta_w, P_eta, P_nu):
+        v = self.config.published(f)
+        # one vector, one check on Python floats: 0.6 us against 9 us for a numpy check per
+        # array (timeit), the tick's largest cost after the estimator's own steps
+        if not all(map(math.isfinite, v.tolist())):
             # cannot happen with validated inputs; never publish it, start again instead
             self._log.append(('error', f'non-finite estimate: {self.word} restarted'))
             self.events['non_finite_restart'] += 1
             self._est = self.config.build(self.vessel, self.values)
             self._clear()
             return None
-        return Estimate(t, eta, nu, b, eta_w, P_eta, P_nu, stamp)
+        return Estimate(t, v[3:6], v[9:12], v[6:9], v[0:3], v[12:21].reshape(3, 3),
+                        v[21:30].reshape(3, 3), stamp)
 
     # ------------------------------------------------------------------ status
     def status(self, now: float) -> Status:

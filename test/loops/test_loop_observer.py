@@ -367,6 +367,27 @@ def test_reset_and_non_finite_restart():
     assert len(started(loop, t=11.3)) == 1
 
 
+@pytest.mark.parametrize('name', ['kalman', 'passive'])
+def test_estimate_is_what_the_estimator_reports_and_never_non_finite(name):
+    """The Estimate (one published vector per tick) equals the estimator's properties bit
+    for bit; a non-finite covariance entry restarts the estimator like a non-finite state."""
+    loop = ObserverLoop(name, VESSEL, {})
+    started(loop)
+    out = []
+    for k in range(2, 30):
+        if k % 5 == 0:
+            loop.on_fix(np.array([20.0, -8.0]), 10.0 + 0.1 * k - 0.05)
+        out += loop.on_imu(10.0 + 0.1 * k, PSI + 0.01 * math.sin(k), now=0.0)
+    e, f = out[-1], loop.estimator
+    assert len(out) == 28
+    for field in ('eta', 'nu', 'bias', 'eta_w', 'P_eta', 'P_nu'):
+        np.testing.assert_array_equal(getattr(e, field), getattr(f, field), err_msg=field)
+    if name == 'kalman':
+        loop.estimator.kf.P[13, 14] = math.nan             # cannot happen with valid inputs
+        assert loop.on_imu(13.0, PSI, now=0.0) == []
+        assert loop.events['non_finite_restart'] == 1 and not loop.estimator.initialized
+
+
 def test_live_retune_is_bumpless_and_invalid_designs_refused():
     loop = kalman()
     started(loop)
