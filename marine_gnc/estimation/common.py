@@ -170,7 +170,7 @@ def rotation_basis(X: np.ndarray, pairs: Sequence[tuple[int, int]],
     an identity, and each X_k is X with entries picked and signed (each row of S_0, S_c,
     S_s has at most one +-1; the c s term adds two such entries). Rotating a fixed matrix
     to a heading is then one vector-matrix product of w with the stacked X_k instead of two
-    matrix products per matrix: the observers rotate their cached vessel-parallel
+    matrix products per matrix: the Kalman filter rotates its cached vessel-parallel
     discretization to the measured heading every step.
 
     Parameters
@@ -219,6 +219,7 @@ def design_model(M, D, antenna) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return M, D, ant
 
 
+#: the one dtype :func:`finite3` passes without the full check
 _F64 = np.dtype(np.float64)
 
 
