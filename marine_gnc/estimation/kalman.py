@@ -26,9 +26,12 @@ on the bias, and
     Q_d = int_0^dt e^{As} Qc e^{A^T s} ds = S [int_0^dt e^{A_0 s} (S^T Qc S) e^{A_0^T s} ds] S^T.
 
 - Isotropic bias noise (q_N = q_E, the default): S^T Qc S = Qc, so Q_d = S Q_d0 S^T with one
-  cached Van Loan Q_d0. This is 6-8 times cheaper than the two matrix exponentials (Van Loan
-  30x30, augmented 18x18) the direct way needs every step (bench/bench_kalman.py: about
-  10 us against 60-85 us).
+  cached Van Loan Q_d0. The rotation itself is one product per step: S X S^T is a fixed
+  combination of 1, cos psi, sin psi and their squares and product
+  (:func:`marine_gnc.estimation.common.rotation_basis`), so Phi, Q_d and Gamma come from the
+  six cached basis matrices of Phi_0, Q_d0 and Gamma_0 weighted by those five numbers. This
+  is far cheaper than the two matrix exponentials (Van Loan 30x30, augmented 18x18) the
+  direct way needs every step, and than the products with S (bench/bench_kalman.py).
 - q_N != q_E: the bias block of S^T Qc S is R^T diag(q_N, q_E) R = m I + d (cos 2psi J -
   sin 2psi K) (:func:`marine_gnc.estimation.common.rot2_split`), and Q_d is linear in Qc, so
   Q_d0(psi) = Q_d0(Qc with m on both axes) + d cos 2psi Q_J - d sin 2psi Q_K with the Van
@@ -41,10 +44,16 @@ on the bias, and
 Nothing else is rotated: the WF states are in NED with their own (any diagonal) noise, the
 velocity noise is in BODY and the bias time constant is the same in all DOF.
 
-The filter itself is filterpy's :class:`filterpy.kalman.KalmanFilter` (predict with tau as
-input, Joseph-form update); this module adds what filterpy does not have: separate position
-and heading updates at their own rates, a wrapped heading innovation, the GNSS lever arm,
-chi-square innovation gating and dead-reckoning book-keeping.
+The filter's state and covariance live in a filterpy :class:`filterpy.kalman.KalmanFilter`
+(``kf.x``, ``kf.P``). Its steps are written out here where that is measurably cheaper, each
+with the figure where it is done: the prediction (filterpy's products without its prior
+copies) and the Joseph-form measurement updates (:func:`joseph_update`,
+:func:`joseph_update_scalar`: H is a sum of unit rows, so (I - K H) P (I - K H)^T + K R K^T
+is a few rank-m corrections instead of filterpy's general inverse, n x n products and deep
+copies; the same in exact arithmetic, test/unit/test_kalman.py compares them). This module
+adds what filterpy does not have: separate position and heading updates at their own rates,
+a wrapped heading innovation, the GNSS lever arm, chi-square innovation gating and
+dead-reckoning book-keeping.
 
 Pure numpy/scipy/filterpy, no ROS.
 """
@@ -62,7 +71,8 @@ from scipy.linalg import expm
 from scipy.stats import chi2
 
 from marine_gnc.estimation.common import (cached, MeasurementCounters, PositionWatch,
-                                          rot2_split, scaled_expm, scaled_van_loan)
+                                          rot2_split, rotation_basis, rotation_weights,
+                                          scaled_expm, scaled_van_loan)
 from marine_gnc.core.kinematics import ssa
 from marine_gnc.core.validation import finite_array, finite_scalar, vec3
 
@@ -74,11 +84,14 @@ BIAS = slice(9, 12)
 NU = slice(12, 15)
 NX = 15
 
-_POS_H = np.zeros((2, NX))
-_POS_H[0, 3] = _POS_H[0, 6] = 1.0     # y_N = N + N_w
-_POS_H[1, 4] = _POS_H[1, 7] = 1.0     # y_E = E + E_w
-_HDG_H = np.zeros((1, NX))
-_HDG_H[0, 5] = _HDG_H[0, 8] = 1.0     # y_psi = psi + psi_w
+#: flat indices in P of P_eta and P_nu, row by row (:meth:`DPKalmanFilter.published`)
+_PUBLISHED_COV = np.array([i * NX + j for blk in (ETA, NU)
+                           for i in range(NX)[blk] for j in range(NX)[blk]])
+#: the measurement matrices H = E_a + E_b as the row pairs (a, b) (:func:`joseph_update`)
+POSITION_ROWS = (slice(6, 8), slice(3, 5))     # y_N = N + N_w, y_E = E + E_w
+HEADING_ROWS = (8, 5)                          # y_psi = psi + psi_w
+#: the index pairs S = blockdiag(I_6, R(psi), R(psi), I_3) rotates (eta and bias North/East)
+_ROTATED = ((6, 7), (9, 10))
 
 
 @dataclass
@@ -213,6 +226,95 @@ def zoh_input(A: np.ndarray, B: np.ndarray, dt: float) -> np.ndarray:
     return expm(C * dt)[:n, n:]
 
 
+def innovation_nis(y: np.ndarray, S: np.ndarray) -> float:
+    """The normalized innovation squared y^T S^-1 y for a 2-vector y and 2x2 S.
+
+    Written out on Python floats: np.linalg.solve costs more than the rest of the gate at
+    this size (the 1-row NIS is y^2 / s).
+    """
+    (s00, s01), (s10, s11) = S.tolist()
+    y0, y1 = y.tolist()
+    return (s11 * y0 * y0 - (s01 + s10) * y0 * y1 + s00 * y1 * y1) / (s00 * s11 - s01 * s10)
+
+
+def joseph_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, c: np.ndarray, S: np.ndarray,
+                  rows: tuple[slice, slice]) -> tuple[np.ndarray, np.ndarray]:
+    """Kalman measurement update in Joseph form for two rows H = E_a + E_b.
+
+    x+ = x + K y and P+ = (I - K H) P (I - K H)^T + K R K^T with K = P H^T S^-1, written
+    out as rank-2 corrections (O(n^2 m) for m rows):
+
+        P+ = P - K (H P) - (P H^T) K^T + K S K^T,      S = H P H^T + R,
+
+    equal in exact arithmetic for any gain and any P, without the n x n products of I - K H.
+    For this H (E_a the rows of the identity at a), H P = P[a] + P[b] and
+    P H^T = P[:, a] + P[:, b].
+
+    Written here instead of filterpy's ``KalmanFilter.update(z, R, H)``, which forms the
+    same Joseph form with a general inverse of S, the two n x n products with I - K H and
+    deep copies: 5.1 us against 12.7 us for the 2-row update of 15 states (timeit, best of
+    7 interleaved rounds, gate excluded); test/unit/test_kalman.py checks that the two agree
+    to round-off.
+
+    Parameters
+    ----------
+    x, P : numpy.ndarray
+        State (n) and covariance (n x n).
+    y : numpy.ndarray
+        Innovation z - H x (2).
+    c, S : numpy.ndarray
+        P H^T (n x 2) and H P H^T + R (2 x 2), as the gate computed them.
+    rows : (slice, slice)
+        a and b.
+
+    Returns
+    -------
+    (x+, P+) : numpy.ndarray
+        New arrays; x and P are not changed.
+    """
+    a, b = rows
+    (s00, s01), (s10, s11) = S.tolist()
+    det = s00 * s11 - s01 * s10
+    K = np.dot(c, np.array(((s11 / det, -s01 / det), (-s10 / det, s00 / det))))     # c S^-1
+    r = P[a] + P[b]                                                  # H P
+    P_new = P + np.dot(K, np.dot(S, K.T) - r) - np.dot(c, K.T)
+    return x + np.dot(K, y), P_new
+
+
+def joseph_update_scalar(x: np.ndarray, P: np.ndarray, y: float, c: np.ndarray, s: float,
+                         rows: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`joseph_update` for one row H = e_i^T + e_j^T, on vectors and a scalar S.
+
+    P+ = P + k (s k - r)^T - c k^T with k = c / s and r = H P = P[i] + P[j], the two outer
+    products as one n x 2 by 2 x n product (3.0 us against 3.7 us for two broadcast outer
+    products, timeit). Instead of filterpy's ``KalmanFilter.update`` (see
+    :func:`joseph_update`): 4.1 us against 11.8 us for 15 states (timeit, best of 7
+    interleaved rounds, gate excluded).
+
+    Parameters
+    ----------
+    x, P : numpy.ndarray
+        State (n) and covariance (n x n).
+    y : float
+        Innovation z - H x, wrapped where the measurement is an angle.
+    c : numpy.ndarray
+        P H^T (n).
+    s : float
+        H P H^T + R.
+    rows : (int, int)
+        i and j.
+
+    Returns
+    -------
+    (x+, P+) : numpy.ndarray
+        New arrays; x and P are not changed.
+    """
+    i, j = rows
+    k = c / s
+    r = P[i] + P[j]                                                  # H P
+    return x + k * y, P + np.dot(np.array((k, -c)).T, np.array((s * k - r, k)))
+
+
 class DPKalmanFilter(PositionWatch):
     """15-state DP Kalman filter with wave filtering, bias and gating (Fossen (2011) §11.3.6).
 
@@ -237,6 +339,7 @@ class DPKalmanFilter(PositionWatch):
         self.params = (params or KalmanParams()).validated()
         self._build_model()
         self._cache: OrderedDict = OrderedDict()
+        self._last_step: tuple = (None, None)      # (step key, basis) of :meth:`_discrete`
         self._S = np.eye(NX)
         self.kf = KalmanFilter(dim_x=NX, dim_z=3, dim_u=3)
         self.kf.x = np.zeros(NX)
@@ -248,7 +351,7 @@ class DPKalmanFilter(PositionWatch):
         self._gate = {1: chi2.ppf(self.params.gate_probability, 1),
                       2: chi2.ppf(self.params.gate_probability, 2)}
         self._R_pos = np.eye(2) * self.params.position_std ** 2
-        self._R_hdg = np.array([[self.params.heading_std ** 2]])
+        self._R_hdg = self.params.heading_std ** 2
 
     # ------------------------------------------------------------------ model
     def _build_model(self) -> None:
@@ -294,12 +397,25 @@ class DPKalmanFilter(PositionWatch):
         P0[NU, NU] = np.diag([p.init_velocity_std ** 2] * 2 + [(p.init_velocity_std / 50) ** 2])
         self.P0 = P0
 
-    def _discrete(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Phi_0, Gamma_0, Q_d0 of the vessel-parallel model for step dt (LRU-cached)."""
+    def _discrete(self, dt: float) -> np.ndarray:
+        """The heading basis of Phi, Q_d and Gamma for step dt (LRU-cached): 6 x 495, row k
+        the matrices X_k of :func:`rotation_basis` of Phi_0, Q_d0 and Gamma_0 of the
+        vessel-parallel model, flattened side by side (225 + 225 + 45 columns).
+
+        The last step length's basis is kept beside the cache: the loops step by the same
+        dt nearly every time, and the cache look-up cost more than the rotation's product.
+        """
+        key = round(dt * 1e9)
+        if key == self._last_step[0]:
+            return self._last_step[1]
+
         def make():
             Phi, Qd = van_loan(self._A0, self._Qc, dt)
-            return Phi, zoh_input(self._A0, self._B, dt), Qd
-        return cached(self._cache, round(dt * 1e9), make)
+            parts = (rotation_basis(Phi, _ROTATED), rotation_basis(Qd, _ROTATED),
+                     rotation_basis(zoh_input(self._A0, self._B, dt), _ROTATED, False))
+            return np.concatenate([b.reshape(6, -1) for b in parts], axis=1)
+        self._last_step = (key, cached(self._cache, key, make))
+        return self._last_step[1]
 
     def _discrete_general(self, dt: float) -> tuple[np.ndarray, ...]:
         """Phi_0, Gamma_0 and the Van Loan integrals Q_m, Q_J, Q_K for q_N != q_E (cached).
@@ -329,12 +445,16 @@ class DPKalmanFilter(PositionWatch):
         Q_m + d cos 2psi Q_J - d sin 2psi Q_K, d = (q_N - q_E) / 2 (exact by linearity of
         Q_d in Qc, see the module notes).
         """
-        if not self._isotropic:
-            Phi0, Gam0, Qm, QJ, QK = self._discrete_general(dt)
-            _, wJ, wK = rot2_split(self._q_bh[0], self._q_bh[1], psi)
-            Qd0 = Qm + wJ * QJ + wK * QK
-        else:
-            Phi0, Gam0, Qd0 = self._discrete(dt)
+        if self._isotropic:
+            # one product with the cached basis instead of the five products S Phi_0 S^T,
+            # S Q_d0 S^T, S Gamma_0 and the symmetrization of Q_d: 1.9 us against 7.5 us a
+            # call (timeit, best of 7, discretize(0.1, 0.3) of the default filter)
+            out = np.dot(rotation_weights(psi), self._discrete(dt))
+            return (out[:225].reshape(NX, NX), out[450:].reshape(NX, 3),
+                    out[225:450].reshape(NX, NX))
+        Phi0, Gam0, Qm, QJ, QK = self._discrete_general(dt)
+        _, wJ, wK = rot2_split(self._q_bh[0], self._q_bh[1], psi)
+        Qd0 = Qm + wJ * QJ + wK * QK
         c, s = math.cos(psi), math.sin(psi)
         S = self._S
         S[6, 6] = S[7, 7] = S[9, 9] = S[10, 10] = c
@@ -380,43 +500,36 @@ class DPKalmanFilter(PositionWatch):
         tau, dt, psi_meas = step
         psi = psi_meas if psi_meas is not None else self.kf.x[8] + self.kf.x[5]
         Phi, Gam, Qd = self.discretize(dt, psi)
-        self.kf.predict(u=tau, B=Gam, F=Phi, Q=Qd)
+        # filterpy's KalmanFilter.predict(u, B, F, Q) written out: the same products, without
+        # its prior copies, alpha^2 scaling and @ dispatch: 3.7 us against 5.1 us a call
+        # (timeit, best of 7 interleaved rounds, 15 states, 3 inputs)
+        kf = self.kf
+        kf.x = np.dot(Phi, kf.x) + np.dot(Gam, tau)
+        kf.P = np.dot(np.dot(Phi, kf.P), Phi.T) + Qd
         self._wrap_heading()
         self.position_age += dt
 
-    def _gated_update(self, kind: str, z: np.ndarray, H: np.ndarray, R: np.ndarray,
-                      wrap: bool) -> bool:
-        """Chi-square gate, then filterpy's Joseph-form update. Returns True if accepted."""
-        x = self.kf.x
-        y = z - H @ x
-        if wrap:
-            y[0] = ssa(y[0])
-        S = H @ self.kf.P @ H.T + R
-        # NIS y^T S^-1 y written out for the 1x1 and 2x2 S: np.linalg.solve costs more than
-        # the rest of the gate at this size
-        if len(y) == 1:
-            nis = y[0] * y[0] / S[0, 0]
-        else:
-            det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
-            nis = (S[1, 1] * y[0] * y[0] - (S[0, 1] + S[1, 0]) * y[0] * y[1]
-                   + S[0, 0] * y[1] * y[1]) / det
-        nis = float(nis)
-        c = self.counters
-        setattr(c, f'last_{kind}_nis', nis)
-        if not nis <= self._gate[len(y)]:
-            setattr(c, f'{kind}_rejected', getattr(c, f'{kind}_rejected') + 1)
-            c._consecutive[kind] += 1
-            n = self.params.max_consecutive_rejections
-            if n and c._consecutive[kind] >= n:
-                self._reset(kind, z)
-                return True
-            return False
-        c._consecutive[kind] = 0
-        setattr(c, f'{kind}_accepted', getattr(c, f'{kind}_accepted') + 1)
-        # filterpy computes z - Hx itself: hand it the wrapped innovation through z.
-        self.kf.update(H @ x + y, R=R, H=H)
-        self._wrap_heading()
-        return True
+    def _passes(self, kind: str, nis: float, dim: int) -> bool:
+        """Record the NIS of a ``kind`` measurement and count whether it passes the
+        chi-square gate of ``dim`` degrees of freedom."""
+        counts = self.counters
+        setattr(counts, f'last_{kind}_nis', nis)
+        if nis <= self._gate[dim]:
+            counts._consecutive[kind] = 0
+            setattr(counts, f'{kind}_accepted', getattr(counts, f'{kind}_accepted') + 1)
+            return True
+        setattr(counts, f'{kind}_rejected', getattr(counts, f'{kind}_rejected') + 1)
+        counts._consecutive[kind] += 1
+        return False
+
+    def _rejected(self, kind: str, z: np.ndarray) -> bool:
+        """After a rejection: True when it was one too many in a row and the state was reset
+        to the measurement z, else False."""
+        n = self.params.max_consecutive_rejections
+        if n and self.counters._consecutive[kind] >= n:
+            self._reset(kind, z)
+            return True
+        return False
 
     def _wrap_heading(self) -> None:
         """Keep psi in [-pi, pi) (ssa only when needed: it is the costly part for a scalar)."""
@@ -459,10 +572,19 @@ class DPKalmanFilter(PositionWatch):
         z, psi_meas, first = self._position_fix(p_ant_ned, psi_meas)
         if first:
             return True
-        ok = self._gated_update('position', z, _POS_H, self._R_pos, wrap=False)
-        if ok:
-            self.position_age = 0.0
-        return ok
+        kf = self.kf
+        a, b = POSITION_ROWS
+        y = z - (kf.x[a] + kf.x[b])                 # z - H x
+        c = kf.P[:, a] + kf.P[:, b]                 # P H^T
+        S = c[a] + c[b] + self._R_pos               # H P H^T + R
+        if not self._passes('position', innovation_nis(y, S), 2):
+            if not self._rejected('position', z):
+                return False
+        else:
+            kf.x, kf.P = joseph_update(kf.x, kf.P, y, c, S, POSITION_ROWS)
+            self._wrap_heading()
+        self.position_age = 0.0
+        return True
 
     def update_heading(self, psi: float) -> bool:
         """Measurement update with a heading (rad, from North, clockwise); innovation wrapped.
@@ -473,7 +595,17 @@ class DPKalmanFilter(PositionWatch):
         psi = finite_scalar('psi', psi)
         if not self.initialized:
             return False
-        return self._gated_update('heading', np.array([psi]), _HDG_H, self._R_hdg, wrap=True)
+        kf = self.kf
+        x, P = kf.x, kf.P
+        i, j = HEADING_ROWS
+        y = ssa(psi - (x.item(i) + x.item(j)))      # z - H x, wrapped
+        c = P[:, i] + P[:, j]                       # P H^T
+        s = c.item(i) + c.item(j) + self._R_hdg     # H P H^T + R
+        if not self._passes('heading', y * y / s, 1):
+            return self._rejected('heading', np.array([psi]))
+        kf.x, kf.P = joseph_update_scalar(x, P, y, c, s, HEADING_ROWS)
+        self._wrap_heading()
+        return True
 
     # -------------------------------------------------------------- estimates
     @property
@@ -527,6 +659,17 @@ class DPKalmanFilter(PositionWatch):
     def P_eta_w(self) -> np.ndarray:
         """3x3 covariance of eta_w."""
         return self.kf.P[XI2, XI2].copy()
+
+    def published(self) -> np.ndarray:
+        """What an estimate publishes, as one vector of 30: eta_w, eta (psi wrapped as in
+        :attr:`eta`), bias, nu, then P_eta and P_nu row by row.
+
+        Two copies (x[3:15] and one ``take`` of P) for the six of the properties: the
+        observer loop publishes it every IMU tick and checks it once for finite values.
+        """
+        out = np.concatenate((self.kf.x[XI2.start:], self.kf.P.take(_PUBLISHED_COV)))
+        out[5] = ssa(out[5])
+        return out
 
     def state_dict(self) -> dict:
         """Diagnostics: counters, position age, dead-reckoning flag, last NIS values."""
