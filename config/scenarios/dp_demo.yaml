@@ -11,7 +11,7 @@ description: "Setpoint step to 10 m N, 10 m E, 30 deg; hold 600 s in current, wi
 duration: 600.0            # simulated seconds
 seed: 1
 lockstep: true
-real_time_factor: 100.0    # upper bound; lockstep runs as fast as the loop allows
+real_time_factor: 1000.0   # upper bound; lockstep runs as fast as the loop allows (about 120)
 params: dp_demo            # config/params/dp_demo.yaml
 nodes:
   simulator:
