@@ -21,8 +21,9 @@ printed, with the numpy version.
 - ``full``: ours, the whole DP loop ``make demo`` runs (``runs.dp_stack``, the dp_demo
   scenario's first ``--seconds``): the plant as above at the step, and at the 10 Hz control
   period the sensors (GNSS, gyrocompass, rate gyro with noise and the WF motion), the
-  15-state Kalman filter at the IMU rate (filterpy predict and heading/position updates), the
-  reference model, the ``pid`` law on the estimate, the QP allocation and the run's trace.
+  15-state Kalman filter at the IMU rate (predict and the Joseph-form heading/position
+  updates), the reference model, the ``pid`` law on the estimate, the QP allocation and the
+  run's trace.
   Only at its own step: ``--dt`` sets the plant's ``step_size``.
 - ``plant``: ``Plant.step`` alone.
 
