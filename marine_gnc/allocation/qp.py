@@ -26,7 +26,10 @@ import numpy as np
 SOLVERS = ('daqp', 'quadprog', 'scipy')
 
 #: What daqp takes as "no bound".
-_DAQP_INF = 1e30
+DAQP_INF = 1e30
+#: daqp's constraint types (equality rows 5) and zero linear cost per problem size, built
+#: once: the allocation solves problems of a handful of sizes every period
+_daqp_args: dict = {}
 
 
 class QPError(RuntimeError):
@@ -48,6 +51,10 @@ class QP:
     A_stack: np.ndarray | None = None
     #: diag(h) when the caller has it (a constant Hessian, built once)
     H: np.ndarray | None = None
+    #: daqp's stacked bounds [ub; b_eq; b_in] and [lb; b_eq; -DAQP_INF] when the caller built
+    #: them so (ub, b_eq, b_in and lb may be views into them): saves the concatenations
+    bu: np.ndarray | None = None
+    bl: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -69,13 +76,21 @@ def solve_daqp(qp: QP, tol: float = 1e-10) -> np.ndarray:
     nb = qp.lb.size
     m_eq, m_in = qp.b_eq.size, qp.b_in.size
     A = np.vstack((qp.A_eq, qp.A_in)) if qp.A_stack is None else qp.A_stack
-    bu = np.concatenate((qp.ub, qp.b_eq, qp.b_in))
-    bl = np.concatenate((qp.lb, qp.b_eq, np.full(m_in, -_DAQP_INF)))
-    # a new sense array each call: daqp marks its active set in it (a warm start if reused)
-    sense = np.zeros(nb + m_eq + m_in, dtype=np.int32)
-    sense[nb:nb + m_eq] = 5
-    H = np.diag(qp.h) if qp.H is None else qp.H       # daqp reads H, does not write it
-    x, _, flag, _ = daqp.solve(H, np.zeros(qp.n), A, bu, bl, sense, primal_tol=tol)
+    bu, bl = qp.bu, qp.bl           # daqp reads them, does not write them
+    if bu is None:
+        bu = np.concatenate((qp.ub, qp.b_eq, qp.b_in))
+        bl = np.concatenate((qp.lb, qp.b_eq, np.full(m_in, -DAQP_INF)))
+    args = _daqp_args.get((qp.n, nb, m_eq, m_in))
+    if args is None:
+        if len(_daqp_args) >= 64:
+            _daqp_args.clear()
+        sense = np.zeros(nb + m_eq + m_in, dtype=np.int32)
+        sense[nb:nb + m_eq] = 5
+        args = _daqp_args[qp.n, nb, m_eq, m_in] = (sense, np.zeros(qp.n))
+    sense, f = args
+    H = np.diag(qp.h) if qp.H is None else qp.H       # daqp reads H and f, does not write them
+    # a copy of sense each call: daqp marks its active set in it (a warm start if reused)
+    x, _, flag, _ = daqp.solve(H, f, A, bu, bl, sense.copy(), primal_tol=tol)
     if flag not in (1, 2):
         raise QPError(f'daqp exit flag {flag}')
     return np.asarray(x, dtype=float)

@@ -159,6 +159,18 @@ class _Structure:
     ub0: np.ndarray | None = None
     ones: np.ndarray | None = None      # the whitened Hessian's diagonal (read-only)
     H: np.ndarray | None = None         # diag(ones), for the solvers
+    H_hard: np.ndarray | None = None    # the phase-2 Hessian (no slack columns)
+    # per-call set-up in floats: sqrt(h); the healthy columns and their max thrust (f =
+    # scale x); the healthy azimuths' indices; the failed ones
+    w: list = field(default_factory=list)
+    col_list: list = field(default_factory=list)
+    scale: list = field(default_factory=list)
+    azimuths: list = field(default_factory=list)
+    failed: list = field(default_factory=list)
+    # daqp's stacked bounds [ub; b_eq; b_in] and [lb; b_eq; -inf]: the constant polygon
+    # right-hand side and the -inf, with room for the most rate and slew rows (read-only)
+    bu0: np.ndarray | None = None
+    bl0: np.ndarray | None = None
 
 
 class ThrustAllocator:
@@ -232,14 +244,17 @@ class ThrustAllocator:
         self._limits = [(float(lo), float(hi), float(hi) * self._poly_c if azi else None)
                         for lo, hi, azi in zip(self._min_thrust, self.max_thrust,
                                                self._is_azi)]
-        self._azimuths = [int(i) for i in np.flatnonzero(self._is_azi)]
         self._cache: dict = {}
+        self._per_dt: dict = {}
         self._cap_cache: dict = {}
         self.tau_scale = np.ones(3)
         cap = self.capability()[1]
         # Residuals are measured as fractions of the pure capability; an unactuated DOF keeps 1.
         self.tau_scale = np.where(cap > 1e-9, cap, 1.0)
         self._cache.clear()     # structures built above used the provisional scale
+        # the residual weighting in floats for the per-call path (weighted_residual)
+        self._scale = self.tau_scale.tolist()
+        self._dof_w = self.dof_weights.tolist()
 
     # ----------------------------------------------------------------- input checks
     def failed_mask(self, failed=None) -> np.ndarray:
@@ -279,11 +294,12 @@ class ThrustAllocator:
             raise ValueError(f'tau must be finite, got {t}')
         return t
 
-    def _previous(self, previous) -> tuple[np.ndarray, np.ndarray]:
-        """Previous thrust/angle per actuator, projected into the magnitude limits."""
+    def _previous(self, previous) -> tuple[list, list]:
+        """Previous thrust/angle per actuator (lists of floats), thrust projected into the
+        magnitude limits."""
         try:
-            T = np.array(previous.thrust, dtype=float)
-            a = np.array(previous.angle, dtype=float)
+            T = np.asarray(previous.thrust, dtype=float)
+            a = np.asarray(previous.angle, dtype=float)
         except AttributeError:
             raise ValueError('previous must have per-actuator thrust and angle arrays') from None
         if T.shape != (self.n,) or a.shape != (self.n,):
@@ -302,7 +318,7 @@ class ThrustAllocator:
                 # normals at (k + 1/2) sector
                 t = min(t, hi_c / math.cos(abs(al[i] % sector - half)))
             Tl[i] = t
-        return np.array(Tl), a
+        return Tl, al
 
     # ----------------------------------------------------------------- problem set-up
     def _structure(self, failed: np.ndarray) -> _Structure:
@@ -340,7 +356,17 @@ class ThrustAllocator:
         st.A_top = np.vstack((st.A_eq_w, st.poly_A_w))
         st.lb0, st.ub0, st.ones = -np.ones(m), np.ones(m), np.ones(m + 3)
         st.H = np.diag(st.ones)      # writable: daqp takes no read-only buffer (nor writes it)
-        for a in (st.lb0, st.ub0, st.ones):
+        st.H_hard = np.diag(st.ones[:m])
+        st.w, st.col_list = st.sqrt_h.tolist(), cols.tolist()
+        st.scale = self._col_scale[cols].astype(float).tolist()
+        st.azimuths = [i for i, _, _ in azi]
+        st.failed = np.flatnonzero(failed).tolist()
+        # at most four rate and slew rows per azimuth (two sector rays, two radial rows)
+        room = np.zeros(4 * len(azi))
+        st.bu0 = np.concatenate((np.zeros(m + 3), poly_b, room))
+        st.bl0 = np.concatenate((np.zeros(m + 3), np.full(poly_b.size + room.size,
+                                                          -qpmod.DAQP_INF)))
+        for a in (st.lb0, st.ub0, st.ones, st.bu0, st.bl0):
             a.setflags(write=False)
         self._cache[key] = st
         return st
@@ -363,41 +389,52 @@ class ThrustAllocator:
         st = self._structure(mask)
         m = st.cols.size
         prev = None
-        lb = st.lb0.copy()
-        ub = st.ub0.copy()
+        lb, ub = [-1.0] * m, [1.0] * m
         extra: list = []        # rate and slew rows: (jx, jy, cx, cy, rhs), scaled
         if previous is not None:
             if dt is None or not (math.isfinite(dt) and dt > 0):
                 raise ValueError(f'dt must be a positive number with previous, got {dt}')
-            T, a = prev = self._previous(previous)
-            Tl, al = T.tolist(), a.tolist()
-            thr = self.layout.thrusters
+            Tl, al = prev = self._previous(previous)
+            per = self._dt_limits(dt)
             for i, j in st.fixed:
-                t = thr[i]
-                d = t.rate_limit * dt
-                lb[j] = max(-1.0, (Tl[i] - d) / t.max_thrust)
-                ub[j] = min(1.0, (Tl[i] + d) / t.max_thrust)
+                hi, d = self._limits[i][1], per[i][0]
+                lb[j] = max(-1.0, (Tl[i] - d) / hi)
+                ub[j] = min(1.0, (Tl[i] + d) / hi)
             for i, jx, jy in st.azi:
-                self._azimuth_rows(thr[i], Tl[i], al[i], dt, jx, jy, lb, ub, extra)
-        # Whitened variables y = sqrt(h) x give the solvers an identity Hessian: with h
-        # spanning 1..1e8 (thrust vs slack), quadprog returned suboptimal points otherwise.
-        # The stacked [A_eq; A_in] is filled in place (the solver takes it as it is): the
-        # constant rows are copied, each rate/slew row has its two entries divided by
-        # sqrt(h), as the former row-by-row stacking did (the same floats).
-        w = st.sqrt_h
-        k0 = st.A_top.shape[0]
+                self._azimuth_rows(Tl[i] / self._limits[i][1], al[i], per[i], jx, jy, lb, ub,
+                                   extra)
+        return self._stack(st, tau, lb, ub, extra), st, mask, prev
+
+    def _stack(self, st: _Structure, tau: np.ndarray, lb: list, ub: list,
+               extra: list) -> qpmod.QP:
+        """The whitened QP, stacked as daqp takes it.
+
+        Whitened variables y = sqrt(h) x give the solvers an identity Hessian: with h
+        spanning 1..1e8 (thrust vs slack), quadprog returned suboptimal points otherwise.
+        [A_eq; A_in] and daqp's stacked bounds are filled in place (the solver takes them as
+        they are, the QP's fields are views into them): the constant rows are copied, each
+        rate/slew row has its two entries divided by sqrt(h), the bounds are multiplied by
+        sqrt(h) and tau divided by tau_scale in floats, as the former array form did (the
+        same floats).
+        """
+        w, (s0, s1, s2) = st.w, self._scale
+        m, k0 = len(lb), st.A_top.shape[0]
+        t0, t1, t2 = tau.tolist()
+        b_eq = [t0 / s0, t1 / s1, t2 / s2]
         A = np.zeros((k0 + len(extra), m + 3))
         A[:k0] = st.A_top
-        b_in = np.empty(k0 - 3 + len(extra))
-        b_in[:k0 - 3] = st.poly_b
-        wl = w.tolist()
-        for k, (jx, jy, cx, cy, b) in enumerate(extra):
-            A[k0 + k, jx] = cx / wl[jx]
-            A[k0 + k, jy] = cy / wl[jy]
-            b_in[k0 - 3 + k] = b
-        problem = qpmod.QP(st.ones, st.A_eq_w, tau / self.tau_scale, A[3:], b_in,
-                           lb * w[:m], ub * w[:m], A_stack=A, H=st.H)
-        return problem, st, mask, prev
+        n = m + k0 + len(extra)             # bounds, equalities, inequality rows
+        bu, bl = st.bu0[:n].copy(), st.bl0[:n].copy()
+        bu[:m + 3] = [u * wj for u, wj in zip(ub, w)] + b_eq
+        bl[:m + 3] = [v * wj for v, wj in zip(lb, w)] + b_eq
+        rhs = []
+        for k, (jx, jy, cx, cy, b) in enumerate(extra, k0):
+            A[k, jx] = cx / w[jx]
+            A[k, jy] = cy / w[jy]
+            rhs.append(b)
+        bu[m + k0:] = rhs
+        return qpmod.QP(st.ones, st.A_eq_w, bu[m:m + 3], A[3:], bu[m + 3:], bl[:m], bu[:m],
+                        A_stack=A, H=st.H, bu=bu, bl=bl)
 
     def build_qp_reference(self, tau, previous=None, dt: float | None = None, failed=None):
         """:meth:`build_qp` on arrays, the oracle of its float bookkeeping (issue 23).
@@ -426,7 +463,8 @@ class ThrustAllocator:
                 ub[j] = min(1.0, (T[i] + d) / thr[i].max_thrust)
             extra: list = []
             for i, jx, jy in st.azi:
-                self._azimuth_rows(thr[i], float(T[i]), float(a[i]), dt, jx, jy, lb, ub, extra)
+                self._azimuth_rows(float(T[i]) / thr[i].max_thrust, float(a[i]),
+                                   self._period_limits(thr[i], dt), jx, jy, lb, ub, extra)
             for jx, jy, cx, cy, b in extra:
                 row = np.zeros(m + 3)
                 row[jx], row[jy] = cx, cy
@@ -438,15 +476,33 @@ class ThrustAllocator:
         return qpmod.QP(np.ones(m + 3), st.A_eq / st.sqrt_h, tau / self.tau_scale, A_in, b_in,
                         lb * w, ub * w)
 
-    def _azimuth_rows(self, t, T_p: float, a_p: float, dt: float, jx: int, jy: int,
-                      lb: np.ndarray, ub: np.ndarray, out: list) -> None:
-        """Slew-sector and thrust-rate rows (scaled) of one azimuth, appended to ``out`` as
-        (jx, jy, cx, cy, rhs): cx x_jx + cy x_jy <= rhs; may tighten lb/ub instead."""
+    @staticmethod
+    def _period_limits(t, dt: float) -> tuple[float, float, float, float]:
+        """One actuator's limits over a period dt: the thrust step rate_limit dt (N), the slew
+        step delta = max_angle_rate dt (rad), the thrust step / max_thrust and cos(delta)."""
         delta = t.max_angle_rate * dt
-        d = t.rate_limit * dt / t.max_thrust
-        Tn = T_p / t.max_thrust
+        return t.rate_limit * dt, delta, t.rate_limit * dt / t.max_thrust, math.cos(delta)
+
+    def _dt_limits(self, dt: float) -> list:
+        """:meth:`_period_limits` of every actuator, cached per dt (the dt of tau stamps takes
+        a handful of values; a bounded cache, as in ThrusterDynamics)."""
+        per = self._per_dt.get(dt)
+        if per is None:
+            if len(self._per_dt) >= 32:
+                self._per_dt.clear()
+            per = self._per_dt[dt] = [self._period_limits(t, dt) for t in self.layout.thrusters]
+        return per
+
+    @staticmethod
+    def _azimuth_rows(Tn: float, a_p: float, limits: tuple, jx: int, jy: int, lb, ub,
+                      out: list) -> None:
+        """Slew-sector and thrust-rate rows (scaled) of one azimuth at previous thrust Tn (as
+        a fraction of max thrust) and angle a_p, over the period ``limits``
+        (:meth:`_period_limits`), appended to ``out`` as (jx, jy, cx, cy, rhs):
+        cx x_jx + cy x_jy <= rhs; may tighten lb/ub instead."""
+        _, delta, d, cos_delta = limits
         ca, sa = math.cos(a_p), math.sin(a_p)
-        radial = delta < 0.5 * math.pi and Tn - d <= (Tn + d) * math.cos(delta)
+        radial = delta < 0.5 * math.pi and Tn - d <= (Tn + d) * cos_delta
         if delta < 0.5 * math.pi:
             lo, hi = a_p - delta, a_p + delta
             out.append((jx, jy, math.sin(lo), -math.cos(lo), 0.0))     # left of the lower ray
@@ -454,7 +510,7 @@ class ThrustAllocator:
         elif delta < math.pi:
             out.append((jx, jy, -ca, -sa, 0.0))                        # d_p . f >= 0
         if radial:
-            out.append((jx, jy, ca, sa, (Tn + d) * math.cos(delta)))
+            out.append((jx, jy, ca, sa, (Tn + d) * cos_delta))
             if Tn - d > 0.0:
                 out.append((jx, jy, -ca, -sa, -(Tn - d)))
         else:
@@ -499,11 +555,11 @@ class ThrustAllocator:
             x = qpmod.solve(problem, used)
         prev_angle = None if prev is None else prev[1]
         tau = problem.b_eq * self.tau_scale
-        res = self._result(self._f(x, st), tau, mask, prev_angle, 'qp', used)
-        if PHASE2_REL * self.weighted_residual(tau) < res.residual_norm < PHASE2_ABS:
+        res = self._result(self._f(x, st), tau, st.failed, mask, prev_angle, 'qp', used)
+        if PHASE2_REL * self._norm(tau.tolist()) < res.residual_norm < PHASE2_ABS:
             res = self._hard(problem, st, res, prev_angle, used)
         if prev is not None:
-            self._turn_idle(res, tau, mask, prev[1], dt)
+            self._turn_idle(res, tau, st, mask, prev[1], dt)
         return res
 
     def _hard(self, problem, st, res, prev_angle, used) -> AllocationResult:
@@ -513,18 +569,22 @@ class ThrustAllocator:
         the capability boundary. The limit Q -> inf drops the slack columns.
         """
         m = st.cols.size
+        # The same bounds and rows without the slack columns: daqp's stacked bounds are the
+        # phase-1 ones (the bounds are on the thrust columns in both).
         hard = qpmod.QP(problem.h[:m], problem.A_eq[:, :m], problem.b_eq,
-                        problem.A_in[:, :m], problem.b_in, problem.lb, problem.ub)
+                        problem.A_in[:, :m], problem.b_in, problem.lb, problem.ub,
+                        A_stack=problem.A_stack[:, :m], H=st.H_hard, bu=problem.bu,
+                        bl=problem.bl)
         try:
             x2 = qpmod.solve(hard, used)
         except qpmod.QPError:
             return res
-        res2 = self._result(self._f(x2, st), res.tau_requested, res.failed, prev_angle, 'qp',
-                            used)
+        res2 = self._result(self._f(x2, st), res.tau_requested, st.failed, res.failed,
+                            prev_angle, 'qp', used)
         return res2 if res2.residual_norm < res.residual_norm else res
 
-    def _turn_idle(self, res: AllocationResult, tau: np.ndarray, mask: np.ndarray,
-                   a_prev: np.ndarray, dt: float) -> None:
+    def _turn_idle(self, res: AllocationResult, tau: np.ndarray, st: _Structure,
+                   mask: np.ndarray, a_prev: list, dt: float) -> None:
         """Turn idle azimuths (zero thrust) towards where the unlimited allocation wants them.
 
         Under the slew sector an azimuth with zero thrust could only turn by producing force
@@ -533,21 +593,22 @@ class ThrustAllocator:
         towards the direction of the magnitude-limited optimum, and the QP can use it once it
         points somewhere useful. The thrust (zero) and so tau_achieved are unchanged.
         """
-        th, failed = res.thrust.tolist(), mask.tolist()
-        idle = [i for i in self._azimuths
-                if not failed[i] and th[i] <= 1e-6 * self._limits[i][1]]
+        th = res.thrust.tolist()
+        idle = [i for i in st.azimuths if th[i] <= 1e-6 * self._limits[i][1]]
         if not idle:
             return
         try:
             free = self.allocate(tau, failed=mask)
         except qpmod.QPError:
             return
+        free_thrust, free_angle = free.thrust.tolist(), free.angle.tolist()
+        per = self._dt_limits(dt)
         turned = False
         for i in idle:
-            if free.thrust[i] <= 1e-6 * self.max_thrust[i]:
+            if free_thrust[i] <= 1e-6 * self._limits[i][1]:
                 continue
-            step = self.layout.thrusters[i].max_angle_rate * dt
-            turn = min(max(ssa(free.angle[i] - a_prev[i]), -step), step)
+            step = per[i][1]
+            turn = min(max(ssa(free_angle[i] - a_prev[i]), -step), step)
             res.angle[i] = ssa(a_prev[i] + turn)
             # Exactly zero, so that thrust, angle and tau_achieved stay consistent.
             res.f_ext[self._cols_of[i]] = 0.0
@@ -556,14 +617,15 @@ class ThrustAllocator:
         if turned:
             res.tau_achieved = self.B @ res.f_ext
             res.residual = res.tau_achieved - tau
-            res.residual_norm = self.weighted_residual(res.residual)
+            res.residual_norm = self._norm(res.residual.tolist())
             res.feasible = res.residual_norm <= FEASIBLE_TOL
 
-    def _f(self, x: np.ndarray, st: _Structure) -> np.ndarray:
-        """Extended thrust (SI, all columns) from whitened QP variables."""
-        f = np.zeros(self.n_ext)
-        m = st.cols.size
-        f[st.cols] = x[:m] / st.sqrt_h[:m] * self._col_scale[st.cols]
+    def _f(self, x: np.ndarray, st: _Structure) -> list:
+        """Extended thrust (SI, all columns) from whitened QP variables, in floats:
+        f = x / sqrt(h) * max_thrust on the healthy columns as the array form did."""
+        f = [0.0] * self.n_ext
+        for j, xj, w, scale in zip(st.col_list, x.tolist(), st.w, st.scale):
+            f[j] = xj / w * scale
         return f
 
     def pinv(self, tau, failed=None, previous=None, saturate: bool = False,
@@ -601,25 +663,31 @@ class ThrustAllocator:
                 if mag > t.max_thrust:
                     f[js] *= t.max_thrust / mag
         prev_angle = None if previous is None else self._previous(previous)[1]
-        return self._result(f, tau, mask, prev_angle, 'pinv', '')
+        return self._result(f.tolist(), tau, np.flatnonzero(mask).tolist(), mask, prev_angle,
+                            'pinv', '')
 
-    def _result(self, f, tau, mask, prev_angle, method, solver) -> AllocationResult:
-        thrust, angle = self.layout.thrust_angle(f, prev_angle)
+    def _result(self, f: list, tau: np.ndarray, failed: list, mask: np.ndarray,
+                prev_angle: list | None, method: str, solver: str) -> AllocationResult:
+        """The result of extended thrust f (SI, floats) for ``tau``; ``failed``: the indices
+        of ``mask``. Thrusts, angles and shaft speeds in floats (the same operations as on
+        arrays), made arrays once."""
+        thrust, angle = self.layout.thrust_angle_floats(f, prev_angle)
         if method == 'qp':
             # Solver round-off (~1e-12 relative) must not show as a limit violation.
-            for i, (T, (_, hi, _)) in enumerate(zip(thrust.tolist(), self._limits)):
+            for i, (T, (_, hi, _)) in enumerate(zip(thrust, self._limits)):
                 if abs(T) > hi:
                     k = hi / abs(T)
-                    f[self._cols_of[i]] *= k
+                    for j in self._cols_of[i]:
+                        f[j] *= k
                     thrust[i] *= k
-        if mask.any():
-            thrust[mask] = 0.0
-        speed = np.array([t.shaft_speed(T)
-                          for t, T in zip(self.layout.thrusters, thrust.tolist())])
-        achieved = self.B @ f
+        for i in failed:
+            thrust[i] = 0.0
+        f_ext = np.array(f)
+        achieved = self.B @ f_ext
         res = achieved - tau
-        rn = self.weighted_residual(res)
-        return AllocationResult(f_ext=f, thrust=thrust, angle=angle, shaft_speed=speed,
+        rn = self._norm(res.tolist())
+        return AllocationResult(f_ext=f_ext, thrust=np.array(thrust), angle=np.array(angle),
+                                shaft_speed=np.array(self.layout.shaft_speeds(thrust)),
                                 tau_requested=tau, tau_achieved=achieved, residual=res,
                                 residual_norm=rn, feasible=rn <= FEASIBLE_TOL, failed=mask,
                                 method=method, solver=solver)
@@ -634,8 +702,11 @@ class ThrustAllocator:
         r = np.asarray(residual, dtype=float)
         if r.shape != (3,):
             raise ValueError(f'residual must be [X, Y, N], got shape {r.shape}')
-        (r0, r1, r2), (w0, w1, w2) = r.tolist(), self.dof_weights.tolist()
-        s0, s1, s2 = self.tau_scale.tolist()
+        return self._norm(r.tolist())
+
+    def _norm(self, residual: list) -> float:
+        """:meth:`weighted_residual` of three floats (no checks)."""
+        (r0, r1, r2), (w0, w1, w2), (s0, s1, s2) = residual, self._dof_w, self._scale
         q0, q1, q2 = r0 / s0, r1 / s1, r2 / s2       # squared as numpy does, q * q
         return math.sqrt(w0 * (q0 * q0) + w1 * (q1 * q1) + w2 * (q2 * q2))
 

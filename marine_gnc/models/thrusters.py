@@ -106,6 +106,8 @@ class ThrusterLayout:
                               for i, t in enumerate(self.thrusters) if t.kind == 'azimuth']
         self._single_cols = [(i, col[(i, 'y' if t.kind == 'tunnel' else 'x')])
                              for i, t in enumerate(self.thrusters) if t.kind != 'azimuth']
+        # shaft_speeds' thrust coefficients: Thruster.k_thrust once, not per call
+        self._k_thrust = [t.k_thrust for t in self.thrusters]
         self._B_ext.setflags(write=False)
         # per column of B_ext: (actuator, 0 = along its axis / 1 = cos / 2 = sin of an
         # azimuth's angle, True for an X column (else Y), N arm: -y for X, x for Y)
@@ -150,18 +152,31 @@ class ThrusterLayout:
         An azimuth with (near) zero force keeps its previous angle, since its direction is
         then undefined and turning it would only cost slew time.
         """
-        thrust = np.zeros(self.n)
-        angle = np.zeros(self.n) if previous_angle is None else np.array(previous_angle, float)
-        fl = np.asarray(f, dtype=float).tolist()
+        angle = None if previous_angle is None else np.array(previous_angle, float).tolist()
+        thrust, angle = self.thrust_angle_floats(np.asarray(f, dtype=float).tolist(), angle)
+        return np.array(thrust), np.array(angle)
+
+    def thrust_angle_floats(self, f: list, previous_angle: list | None = None
+                            ) -> tuple[list, list]:
+        """:meth:`thrust_angle` on lists of floats (the allocator's per-call path: element
+        access on numpy arrays costs more than the hypot and atan2); ``previous_angle`` is
+        copied, not modified."""
+        thrust = [0.0] * self.n
+        angle = [0.0] * self.n if previous_angle is None else list(previous_angle)
         for i, jx, jy, tiny in self._azimuth_cols:
-            a, b = fl[jx], fl[jy]
+            a, b = f[jx], f[jy]
             T = thrust[i] = math.hypot(a, b)
             if T > tiny:
                 angle[i] = math.atan2(b, a)
         for i, j in self._single_cols:
-            thrust[i] = fl[j]
+            thrust[i] = f[j]
             angle[i] = 0.0
         return thrust, angle
+
+    def shaft_speeds(self, thrust: list) -> list:
+        """:meth:`Thruster.shaft_speed` of each actuator for a list of thrusts (N), in floats:
+        the same operations, with each k computed once."""
+        return [math.copysign(math.sqrt(abs(T) / k), T) for T, k in zip(thrust, self._k_thrust)]
 
     def tau(self, thrust: np.ndarray, angle: np.ndarray) -> np.ndarray:
         """Generalized force [X, Y, N] = B_ext f of per-actuator thrusts and angles."""
