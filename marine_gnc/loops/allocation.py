@@ -123,20 +123,22 @@ class AllocationOutput:
     error: str = ''
     notes: list[tuple[str, str]] = field(default_factory=list)
 
+    # tolist gives the floats that float() of each element gives, without iterating numpy
+    # scalars
     @property
     def position(self) -> list[float]:
         """JointState ``position``: the angles (rad)."""
-        return [float(a) for a in self.angle]
+        return np.asarray(self.angle, dtype=float).tolist()
 
     @property
     def velocity(self) -> list[float]:
         """JointState ``velocity``: the shaft speeds (rad/s)."""
-        return [float(v) for v in self.shaft_speed]
+        return np.asarray(self.shaft_speed, dtype=float).tolist()
 
     @property
     def effort(self) -> list[float]:
         """JointState ``effort``: the thrusts (N)."""
-        return [float(f) for f in self.thrust]
+        return np.asarray(self.thrust, dtype=float).tolist()
 
 
 class AllocationLoop(Loop):
@@ -191,6 +193,7 @@ class AllocationLoop(Loop):
         self.last_error = ''
         #: per-DOF capability |X|, |Y|, |N| of the healthy layout (the tau bound's unit)
         self.capability = np.asarray(dof_capability(self.layout), dtype=float)
+        self._capability = self.capability.tolist()
 
     # ------------------------------------------------------------------ parameters
     def _make_allocator(self, v: dict) -> ThrustAllocator:
@@ -299,16 +302,16 @@ class AllocationLoop(Loop):
             A non-finite tau, an out-of-order stamp (counted).
         """
         tau = np.asarray(tau, dtype=float)
-        if not np.all(np.isfinite(tau)):        # (the node refuses it when converting)
+        if not np.isfinite(tau).all():          # (the node refuses it when converting)
             raise self.refuse(CONTROL_TAU, 'non-finite force or torque; nothing published')
         clock_stamped = t <= 0.0
         if clock_stamped:
             t = now if t_clock is None else t_clock
         if tau.shape == (6,):
-            tau = tau[[0, 1, 5]]
+            fx, fy, _, _, _, mz = tau.tolist()
+            tau = np.array((fx, fy, mz))
         v = self.values
-        bound = float(v['tau_bound_multiple']) * self.capability
-        if np.any(np.abs(tau) > bound):
+        if self._beyond_bound(tau, float(v['tau_bound_multiple'])):
             raise self.refuse(CONTROL_TAU, 'tau [' + ', '.join(f'{x:.4g}' for x in tau) +
                               '] beyond tau_bound_multiple '
                               f'{float(v["tau_bound_multiple"]):g} x the capability [' +
@@ -347,6 +350,13 @@ class AllocationLoop(Loop):
             notes.append(('info', 'control/tau fresh again: allocating'))
         return AllocationOutput(t, self.names, res.thrust, res.angle, res.shaft_speed,
                                 res.tau_achieved, clock_stamped, error, notes)
+
+    def _beyond_bound(self, tau: np.ndarray, multiple: float) -> bool:
+        """Any |tau_i| > multiple x capability_i. For [X, Y, N] in floats, the comparisons of
+        the array form without its numpy calls on three elements."""
+        if tau.shape != (3,):
+            return bool(np.any(np.abs(tau) > multiple * self.capability))
+        return any(abs(x) > multiple * c for x, c in zip(tau.tolist(), self._capability))
 
     # ------------------------------------------------------------------ watchdog
     def on_watchdog(self, now: float) -> AllocationOutput | None:
