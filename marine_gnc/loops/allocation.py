@@ -15,6 +15,7 @@ with saturation (``method`` pinv).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 from typing import Any, Iterable, Sequence
 
 import numpy as np
@@ -302,7 +303,11 @@ class AllocationLoop(Loop):
             A non-finite tau, an out-of-order stamp (counted).
         """
         tau = np.asarray(tau, dtype=float)
-        if not np.isfinite(tau).all():          # (the node refuses it when converting)
+        # (the node refuses it when converting); a vector in floats: numpy's isfinite and all
+        # on six elements cost more than the test
+        finite = (all(map(math.isfinite, tau.tolist())) if tau.ndim == 1
+                  else np.isfinite(tau).all())
+        if not finite:
             raise self.refuse(CONTROL_TAU, 'non-finite force or torque; nothing published')
         clock_stamped = t <= 0.0
         if clock_stamped:
@@ -356,7 +361,8 @@ class AllocationLoop(Loop):
         the array form without its numpy calls on three elements."""
         if tau.shape != (3,):
             return bool(np.any(np.abs(tau) > multiple * self.capability))
-        return any(abs(x) > multiple * c for x, c in zip(tau.tolist(), self._capability))
+        (x, y, n), (cx, cy, cn) = tau.tolist(), self._capability
+        return abs(x) > multiple * cx or abs(y) > multiple * cy or abs(n) > multiple * cn
 
     # ------------------------------------------------------------------ watchdog
     def on_watchdog(self, now: float) -> AllocationOutput | None:
