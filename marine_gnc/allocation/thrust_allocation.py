@@ -57,6 +57,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+from operator import gt, mul
 import warnings
 
 import numpy as np
@@ -161,14 +162,16 @@ class _Structure:
     H: np.ndarray | None = None         # diag(ones), for the solvers
     H_hard: np.ndarray | None = None    # the phase-2 Hessian (no slack columns)
     # per-call set-up in floats: sqrt(h); the healthy columns and their max thrust (f =
-    # scale x); the healthy azimuths' indices; the failed ones
+    # scale x); the healthy azimuths (index, zero-thrust threshold); the failed ones
     w: list = field(default_factory=list)
     col_list: list = field(default_factory=list)
     scale: list = field(default_factory=list)
     azimuths: list = field(default_factory=list)
     failed: list = field(default_factory=list)
-    # daqp's stacked bounds [ub; b_eq; b_in] and [lb; b_eq; -inf]: the constant polygon
-    # right-hand side and the -inf, with room for the most rate and slew rows (read-only)
+    # daqp's stacked matrix and bounds [ub; b_eq; b_in] and [lb; b_eq; -inf]: the constant
+    # rows, polygon right-hand side and -inf, with room for the most rate and slew rows
+    # (zero; read-only)
+    A0: np.ndarray | None = None
     bu0: np.ndarray | None = None
     bl0: np.ndarray | None = None
 
@@ -238,12 +241,14 @@ class ThrustAllocator:
         phi = 2.0 * math.pi * (np.arange(self.polygon_sides) + 0.5) / self.polygon_sides
         self._poly_n = np.column_stack((np.cos(phi), np.sin(phi)))
         self._poly_c = math.cos(math.pi / self.polygon_sides)
+        self._sector = 2.0 * math.pi / self.polygon_sides      # between polygon normals
         # Per actuator, in Python floats for the per-call loops (numpy indexing of single
         # elements costs more than their arithmetic): (min thrust, max thrust,
         # max thrust * cos(pi / sides) for an azimuth or None).
         self._limits = [(float(lo), float(hi), float(hi) * self._poly_c if azi else None)
                         for lo, hi, azi in zip(self._min_thrust, self.max_thrust,
                                                self._is_azi)]
+        self._max_thrust = [hi for _, hi, _ in self._limits]
         self._cache: dict = {}
         self._per_dt: dict = {}
         self._cap_cache: dict = {}
@@ -259,13 +264,13 @@ class ThrustAllocator:
     # ----------------------------------------------------------------- input checks
     def failed_mask(self, failed=None) -> np.ndarray:
         """Boolean mask (n) from None, a mask, or an iterable of actuator names/indices."""
-        mask = np.zeros(self.n, dtype=bool)
-        if failed is None:
-            return mask
         if isinstance(failed, np.ndarray) and failed.dtype == bool:
             if failed.shape != (self.n,):
                 raise ValueError(f'failed mask must have {self.n} entries, got {failed.shape}')
             return failed.copy()
+        mask = np.zeros(self.n, dtype=bool)
+        if failed is None:
+            return mask
         for item in failed:
             if isinstance(item, str):
                 try:
@@ -295,8 +300,7 @@ class ThrustAllocator:
         return t
 
     def _previous(self, previous) -> tuple[list, list]:
-        """Previous thrust/angle per actuator (lists of floats), thrust projected into the
-        magnitude limits."""
+        """Previous thrust/angle per actuator, checked, as lists of floats."""
         try:
             T = np.asarray(previous.thrust, dtype=float)
             a = np.asarray(previous.angle, dtype=float)
@@ -307,17 +311,6 @@ class ThrustAllocator:
         Tl, al = T.tolist(), a.tolist()
         if not all(map(math.isfinite, Tl + al)):
             raise ValueError('previous thrust and angle must be finite')
-        # Azimuths radially into the inscribed polygon (angle, and so the sector, kept): the
-        # polygon's support in direction a is cos(pi/N) / cos(angle to the nearest facet normal).
-        # In floats: the operations of the former array form (clip, mod, cos, minimum).
-        sector = 2.0 * math.pi / self.polygon_sides
-        half = 0.5 * sector
-        for i, (lo, hi, hi_c) in enumerate(self._limits):
-            t = min(max(Tl[i], lo), hi)
-            if hi_c is not None:
-                # normals at (k + 1/2) sector
-                t = min(t, hi_c / math.cos(abs(al[i] % sector - half)))
-            Tl[i] = t
         return Tl, al
 
     # ----------------------------------------------------------------- problem set-up
@@ -359,14 +352,15 @@ class ThrustAllocator:
         st.H_hard = np.diag(st.ones[:m])
         st.w, st.col_list = st.sqrt_h.tolist(), cols.tolist()
         st.scale = self._col_scale[cols].astype(float).tolist()
-        st.azimuths = [i for i, _, _ in azi]
+        st.azimuths = [(i, 1e-6 * self._limits[i][1]) for i, _, _ in azi]
         st.failed = np.flatnonzero(failed).tolist()
         # at most four rate and slew rows per azimuth (two sector rays, two radial rows)
         room = np.zeros(4 * len(azi))
+        st.A0 = np.vstack((st.A_top, np.zeros((room.size, m + 3))))
         st.bu0 = np.concatenate((np.zeros(m + 3), poly_b, room))
         st.bl0 = np.concatenate((np.zeros(m + 3), np.full(poly_b.size + room.size,
                                                           -qpmod.DAQP_INF)))
-        for a in (st.lb0, st.ub0, st.ones, st.bu0, st.bl0):
+        for a in (st.lb0, st.ub0, st.ones, st.A0, st.bu0, st.bl0):
             a.setflags(write=False)
         self._cache[key] = st
         return st
@@ -396,13 +390,21 @@ class ThrustAllocator:
                 raise ValueError(f'dt must be a positive number with previous, got {dt}')
             Tl, al = prev = self._previous(previous)
             per = self._dt_limits(dt)
+            # Each previous thrust projected into the magnitude limits first, in floats: the
+            # operations of the array form (clip; mod, cos, minimum for an azimuth).
             for i, j in st.fixed:
-                hi, d = self._limits[i][1], per[i][0]
-                lb[j] = max(-1.0, (Tl[i] - d) / hi)
-                ub[j] = min(1.0, (Tl[i] + d) / hi)
+                lo, hi, _ = self._limits[i]
+                T, d = min(max(Tl[i], lo), hi), per[i][0]
+                lb[j] = max(-1.0, (T - d) / hi)
+                ub[j] = min(1.0, (T + d) / hi)
+            sector, half = self._sector, 0.5 * self._sector
             for i, jx, jy in st.azi:
-                self._azimuth_rows(Tl[i] / self._limits[i][1], al[i], per[i], jx, jy, lb, ub,
-                                   extra)
+                # Radially into the inscribed polygon (angle, and so the sector, kept): its
+                # support in direction a is cos(pi/N) / cos(angle to the nearest facet normal,
+                # the normals at (k + 1/2) sector).
+                lo, hi, hi_c = self._limits[i]
+                T = min(min(max(Tl[i], lo), hi), hi_c / math.cos(abs(al[i] % sector - half)))
+                self._azimuth_rows(T / hi, al[i], per[i], jx, jy, lb, ub, extra)
         return self._stack(st, tau, lb, ub, extra), st, mask, prev
 
     def _stack(self, st: _Structure, tau: np.ndarray, lb: list, ub: list,
@@ -412,21 +414,20 @@ class ThrustAllocator:
         Whitened variables y = sqrt(h) x give the solvers an identity Hessian: with h
         spanning 1..1e8 (thrust vs slack), quadprog returned suboptimal points otherwise.
         [A_eq; A_in] and daqp's stacked bounds are filled in place (the solver takes them as
-        they are, the QP's fields are views into them): the constant rows are copied, each
-        rate/slew row has its two entries divided by sqrt(h), the bounds are multiplied by
-        sqrt(h) and tau divided by tau_scale in floats, as the former array form did (the
-        same floats).
+        they are, the QP's fields are views into them): the constant rows are copied with
+        zero rows below, each rate/slew row has its two entries divided by sqrt(h), the
+        bounds are multiplied by sqrt(h) and tau divided by tau_scale in floats, as the
+        former array form did (the same floats).
         """
         w, (s0, s1, s2) = st.w, self._scale
         m, k0 = len(lb), st.A_top.shape[0]
         t0, t1, t2 = tau.tolist()
         b_eq = [t0 / s0, t1 / s1, t2 / s2]
-        A = np.zeros((k0 + len(extra), m + 3))
-        A[:k0] = st.A_top
+        A = st.A0[:k0 + len(extra)].copy()
         n = m + k0 + len(extra)             # bounds, equalities, inequality rows
         bu, bl = st.bu0[:n].copy(), st.bl0[:n].copy()
-        bu[:m + 3] = [u * wj for u, wj in zip(ub, w)] + b_eq
-        bl[:m + 3] = [v * wj for v, wj in zip(lb, w)] + b_eq
+        bu[:m + 3] = list(map(mul, ub, w)) + b_eq
+        bl[:m + 3] = list(map(mul, lb, w)) + b_eq
         rhs = []
         for k, (jx, jy, cx, cy, b) in enumerate(extra, k0):
             A[k, jx] = cx / w[jx]
@@ -594,7 +595,7 @@ class ThrustAllocator:
         points somewhere useful. The thrust (zero) and so tau_achieved are unchanged.
         """
         th = res.thrust.tolist()
-        idle = [i for i in st.azimuths if th[i] <= 1e-6 * self._limits[i][1]]
+        idle = [(i, tiny) for i, tiny in st.azimuths if th[i] <= tiny]
         if not idle:
             return
         try:
@@ -604,8 +605,8 @@ class ThrustAllocator:
         free_thrust, free_angle = free.thrust.tolist(), free.angle.tolist()
         per = self._dt_limits(dt)
         turned = False
-        for i in idle:
-            if free_thrust[i] <= 1e-6 * self._limits[i][1]:
+        for i, tiny in idle:
+            if free_thrust[i] <= tiny:
                 continue
             step = per[i][1]
             turn = min(max(ssa(free_angle[i] - a_prev[i]), -step), step)
@@ -672,8 +673,9 @@ class ThrustAllocator:
         of ``mask``. Thrusts, angles and shaft speeds in floats (the same operations as on
         arrays), made arrays once."""
         thrust, angle = self.layout.thrust_angle_floats(f, prev_angle)
-        if method == 'qp':
-            # Solver round-off (~1e-12 relative) must not show as a limit violation.
+        # Solver round-off (~1e-12 relative) must not show as a limit violation (rare: one
+        # test of all thrusts first).
+        if method == 'qp' and any(map(gt, map(abs, thrust), self._max_thrust)):
             for i, (T, (_, hi, _)) in enumerate(zip(thrust, self._limits)):
                 if abs(T) > hi:
                     k = hi / abs(T)
