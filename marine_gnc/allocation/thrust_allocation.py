@@ -21,7 +21,7 @@ Two methods:
   The penalty leaves a residual of order multiplier / Q (about 1e-8 relative inside the
   capability, more near its boundary); when that residual is small but not negligible, a
   second QP with B f = tau as a hard constraint (the limit Q -> inf) removes it, and is
-  discarded if infeasible.
+  discarded if infeasible (not solved when the first QP's cost already proves that).
 
 The constraint set F, per healthy actuator
 ------------------------------------------
@@ -161,6 +161,7 @@ class _Structure:
     ones: np.ndarray | None = None      # the whitened Hessian's diagonal (read-only)
     H: np.ndarray | None = None         # diag(ones), for the solvers
     H_hard: np.ndarray | None = None    # the phase-2 Hessian (no slack columns)
+    thrust_cost: float = 0.0            # sum of h over the thrust columns (y^T y at |x| = 1)
     # per-call set-up in floats: sqrt(h); the healthy columns and their max thrust (f =
     # scale x); the healthy azimuths (index, zero-thrust threshold); the failed ones
     w: list = field(default_factory=list)
@@ -350,6 +351,7 @@ class ThrustAllocator:
         st.lb0, st.ub0, st.ones = -np.ones(m), np.ones(m), np.ones(m + 3)
         st.H = np.diag(st.ones)      # writable: daqp takes no read-only buffer (nor writes it)
         st.H_hard = np.diag(st.ones[:m])
+        st.thrust_cost = float(h[:m].sum())
         st.w, st.col_list = st.sqrt_h.tolist(), cols.tolist()
         st.scale = self._col_scale[cols].astype(float).tolist()
         st.azimuths = [(i, 1e-6 * self._limits[i][1]) for i, _, _ in azi]
@@ -558,17 +560,26 @@ class ThrustAllocator:
         tau = problem.b_eq * self.tau_scale
         res = self._result(self._f(x, st), tau, st.failed, mask, prev_angle, 'qp', used)
         if PHASE2_REL * self._norm(tau.tolist()) < res.residual_norm < PHASE2_ABS:
-            res = self._hard(problem, st, res, prev_angle, used)
+            res = self._hard(problem, st, res, x, prev_angle, used)
         if prev is not None:
             self._turn_idle(res, tau, st, mask, prev[1], dt)
         return res
 
-    def _hard(self, problem, st, res, prev_angle, used) -> AllocationResult:
+    def _hard(self, problem, st, res, x, prev_angle, used) -> AllocationResult:
         """Phase 2: B f = tau as a hard constraint; phase 1 kept if that is infeasible.
 
         Nearly met: the penalty leaves a residual of order (multiplier / Q), which grows near
         the capability boundary. The limit Q -> inf drops the slack columns.
+
+        Not solved when the phase-1 optimum x proves it infeasible: a point of the hard
+        problem is a phase-1 point with zero slack, of cost y^T y <= the sum of the thrust
+        weights (|x_j| <= 1), so the phase-1 cost bounds it. Above twice that sum, every point
+        of the hard constraint set misses tau by at least sqrt(sum / slack_weight) (2e-4 of
+        the capability with unit weights), far beyond any solver tolerance: the solve could
+        only end in QPError, and phase 1 is kept as it would be then.
         """
+        if float(x @ x) > 2.0 * st.thrust_cost:
+            return res
         m = st.cols.size
         # The same bounds and rows without the slack columns: daqp's stacked bounds are the
         # phase-1 ones (the bounds are on the thrust columns in both).
