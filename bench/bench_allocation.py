@@ -1,12 +1,19 @@
 """Per-call cost of the constrained thrust allocation: daqp vs quadprog vs scipy SLSQP.
 
 Run on demand (not a test):  .venv/bin/python bench/bench_allocation.py [--problems N]
+[--dp-demo SECONDS]
 
 The same set of QPs (supply vessel, random tau from 10 % to 300 % of capability, with and
 without rate limits around a random previous command) is solved by each solver in the same run.
 Two figures per solver: the solver call alone on prebuilt QP data, and the whole
 ThrustAllocator.allocate() call (set-up, solve, thrust/angle/shaft-speed recovery). Ratios are
 against scipy.optimize SLSQP, the general-purpose baseline.
+
+``--dp-demo`` measures the allocation inside the in-process DP loop instead (its caches as
+cold as the loop leaves them: a call costs more there than in the passes above):
+``scenario_stack(load_scenario('dp_demo'), {'simulator': {'step_size': 0.05}})`` run for
+SECONDS simulated, perf_counter wrappers around AllocationLoop.on_tau and
+ThrustAllocator.allocate (the idle-azimuth turn calls allocate again inside allocate).
 """
 
 from __future__ import annotations
@@ -22,7 +29,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from marine_gnc.allocation import qp as qpmod  # noqa: E402
 from marine_gnc.allocation.thrust_allocation import ActuatorState, ThrustAllocator  # noqa: E402
+from marine_gnc.loops.allocation import AllocationLoop  # noqa: E402
 from marine_gnc.models.vessel import load_vessel  # noqa: E402
+from marine_gnc.runs.dp_stack import scenario_stack  # noqa: E402
+from marine_gnc.runs.scenario import load_scenario  # noqa: E402
 
 DT = 0.1
 
@@ -49,11 +59,49 @@ def per_call_us(fn, items) -> float:
     return (time.perf_counter() - t0) / len(items) * 1e6
 
 
+def in_loop(seconds: float) -> dict:
+    """Per-call wall time (µs) and calls per period of on_tau and allocate in dp_demo."""
+    acc = {}
+
+    def timed(cls, name):
+        fn = getattr(cls, name)
+        tally = acc[name] = [0.0, 0]
+
+        def wrapper(*a, **kw):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **kw)
+            finally:
+                tally[0] += time.perf_counter() - t0
+                tally[1] += 1
+        return fn, wrapper
+
+    originals = []
+    for cls, name in ((AllocationLoop, 'on_tau'), (ThrustAllocator, 'allocate')):
+        fn, wrapper = timed(cls, name)
+        originals.append((cls, name, fn))
+        setattr(cls, name, wrapper)
+    try:
+        stack = scenario_stack(load_scenario('dp_demo'), {'simulator': {'step_size': 0.05}})
+        stack.run(seconds)
+    finally:
+        for cls, name, fn in originals:
+            setattr(cls, name, fn)
+    periods = int(round(seconds / stack.plant.period))
+    return {k: (t / n * 1e6, n / periods) for k, (t, n) in acc.items()}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--problems', type=int, default=200)
     ap.add_argument('--repeat', type=int, default=3)
+    ap.add_argument('--dp-demo', type=float, default=0.0, metavar='SECONDS',
+                    help='measure in the DP loop instead (e.g. 600)')
     args = ap.parse_args()
+    if args.dp_demo > 0:
+        for name, (us, per) in in_loop(args.dp_demo).items():
+            print(f'{name:<10}{us:8.1f} µs per call, {per:.3f} calls per period')
+        return 0
 
     layout = load_vessel('supply_vessel').layout
     allocs = {s: ThrustAllocator(layout, solver=s) for s in qpmod.SOLVERS}
