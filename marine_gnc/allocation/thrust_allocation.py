@@ -77,6 +77,11 @@ from marine_gnc.models.thrusters import ThrusterLayout
 # matrix filled in place, the residual and shaft speeds in floats, the same floats as
 # before) took the whole call on the dp_demo sequence of 3000 allocations from 117-119 us
 # to 77-85 us (min of 12 interleaved passes, 2 cores; the solve is about 17 us of it).
+# In the DP loop (bench_allocation.py --dp-demo 600: dp_demo in process, caches as cold as
+# the loop leaves them), the bounds, rows and results in floats from per-structure templates
+# and the phase-2 infeasibility test took AllocationLoop.on_tau from 65 to 47 us per period
+# and allocate from 50 to 38 us per call (medians of 8 interleaved runs, 2 busy cores);
+# daqp.solve itself is about 7 us of a call there, 2.5 us of it inside the solver.
 DEFAULT_SOLVER = 'daqp'
 
 #: Weighted residual (scaled units, 1 = capability) below which tau counts as achieved.
