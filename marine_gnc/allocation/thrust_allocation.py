@@ -161,8 +161,6 @@ class _Structure:
     poly_A_w: np.ndarray | None = None
     # [A_eq_w; poly_A_w]: the constant top of the solver's stacked constraint matrix
     A_top: np.ndarray | None = None
-    lb0: np.ndarray | None = None       # -1 and 1 on the thrust columns (read-only)
-    ub0: np.ndarray | None = None
     ones: np.ndarray | None = None      # the whitened Hessian's diagonal (read-only)
     H: np.ndarray | None = None         # diag(ones), for the solvers
     H_hard: np.ndarray | None = None    # the phase-2 Hessian (no slack columns)
@@ -353,7 +351,7 @@ class ThrustAllocator:
         st = _Structure(cols, Bn, h, np.sqrt(h), A_eq, poly_A, poly_b, fixed, azi)
         st.A_eq_w, st.poly_A_w = st.A_eq / st.sqrt_h, st.poly_A / st.sqrt_h
         st.A_top = np.vstack((st.A_eq_w, st.poly_A_w))
-        st.lb0, st.ub0, st.ones = -np.ones(m), np.ones(m), np.ones(m + 3)
+        st.ones = np.ones(m + 3)
         st.H = np.diag(st.ones)      # writable: daqp takes no read-only buffer (nor writes it)
         st.H_hard = np.diag(st.ones[:m])
         st.thrust_cost = float(h[:m].sum())
@@ -367,7 +365,7 @@ class ThrustAllocator:
         st.bu0 = np.concatenate((np.zeros(m + 3), poly_b, room))
         st.bl0 = np.concatenate((np.zeros(m + 3), np.full(poly_b.size + room.size,
                                                           -qpmod.DAQP_INF)))
-        for a in (st.lb0, st.ub0, st.ones, st.A0, st.bu0, st.bl0):
+        for a in (st.ones, st.A0, st.bu0, st.bl0):
             a.setflags(write=False)
         self._cache[key] = st
         return st
