@@ -85,7 +85,10 @@ def _our_loop(seconds: float, dt: float, plant_only: bool) -> float:
 
     import numpy as np
     from marine_gnc.allocation.thrust_allocation import ThrustAllocator
-    from marine_gnc.control.dp.registry import make_law
+    try:
+        from marine_gnc.control.dp.registry import make_law
+    except ImportError:     # a --baseline revision from before the control/dp package
+        from marine_gnc.control.dp_laws import make_law
     from marine_gnc.control.reference import ReferenceModel3
     from marine_gnc.models.vessel import load_vessel
     from marine_gnc.sim.vessel import Plant
