@@ -134,8 +134,7 @@ def attitude_ned(q: Any, world_ned: bool, body_frd: bool) -> tuple[float, float,
 
 def quat_xyzw(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
     """Quaternion components (floats, as a message holds them) of zyx Euler angles."""
-    x, y, z, w = quat_floats(phi, theta, psi)
-    return float(x), float(y), float(z), float(w)
+    return quat_floats(phi, theta, psi)
 
 
 def attitude_wire(phi: float, theta: float, psi: float) -> tuple[float, float, float]:

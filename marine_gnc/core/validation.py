@@ -12,8 +12,22 @@ import math
 import numpy as np
 
 
+#: the dtype of the arrays :func:`finite_array` passes on its quick path
+_F64 = np.dtype(np.float64)
+
+
 def finite_array(name: str, value, shape: tuple) -> np.ndarray:
-    """``value`` as a float array of ``shape`` with finite entries, else ValueError."""
+    """``value`` as a float array of ``shape`` with finite entries, else ValueError.
+
+    A float64 3-vector whose sum is finite (so are its entries) is returned as it is, as
+    ``np.asarray`` would return it, without the array checks: 0.2 us against 1.3 us a call
+    (timeit), for the 3-vectors the loops pass every step; a sum that overflows, and
+    anything else, takes the full check.
+    """
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == shape == (3,):
+        a, b, c = value.tolist()
+        if math.isfinite(a + b + c):
+            return value
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):

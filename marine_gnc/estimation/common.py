@@ -219,25 +219,6 @@ def design_model(M, D, antenna) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return M, D, ant
 
 
-#: the one dtype :func:`finite3` passes without the full check
-_F64 = np.dtype(np.float64)
-
-
-def finite3(name: str, value) -> np.ndarray:
-    """``finite_array(name, value, (3,))`` with a fast path for what the loops pass.
-
-    A float64 3-vector ndarray whose sum is finite has only finite entries and is returned
-    as it is (as ``finite_array`` returns it); anything else, a sum that overflows included,
-    takes the full check. 0.2 us against 1.3 us a call (timeit): the observers check their
-    tau every step.
-    """
-    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (3,):
-        a, b, c = value.tolist()
-        if math.isfinite(a + b + c):
-            return value
-    return finite_array(name, value, (3,))
-
-
 @dataclass
 class MeasurementCounters:
     """Measurement book-keeping both DP observers keep (each adds its last test values)."""
@@ -284,7 +265,7 @@ class PositionWatch:
         """``predict``'s inputs checked (ValueError, state unchanged); the clock ``time``
         advanced by dt. None when there is nothing to integrate (dt = 0, or not yet
         initialized), else (tau, dt, psi_meas)."""
-        tau = finite3('tau', tau)
+        tau = finite_array('tau', tau, (3,))
         dt = finite_scalar('dt', dt)
         if dt < 0:
             raise ValueError(f'dt: must be >= 0, got {dt}')

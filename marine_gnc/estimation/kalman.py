@@ -450,8 +450,9 @@ class DPKalmanFilter(PositionWatch):
             # S Q_d0 S^T, S Gamma_0 and the symmetrization of Q_d: 1.9 us against 7.5 us a
             # call (timeit, best of 7, discretize(0.1, 0.3) of the default filter)
             out = np.dot(rotation_weights(psi), self._discrete(dt))
-            return (out[:225].reshape(NX, NX), out[450:].reshape(NX, 3),
-                    out[225:450].reshape(NX, NX))
+            n = NX * NX         # the column blocks of _discrete: Phi, Q_d, Gamma
+            return (out[:n].reshape(NX, NX), out[2 * n:].reshape(NX, 3),
+                    out[n:2 * n].reshape(NX, NX))
         Phi0, Gam0, Qm, QJ, QK = self._discrete_general(dt)
         _, wJ, wK = rot2_split(self._q_bh[0], self._q_bh[1], psi)
         Qd0 = Qm + wJ * QJ + wK * QK

@@ -49,7 +49,8 @@ from marine_gnc.nodes.bounds import (  # noqa: F401
 from marine_gnc.nodes.gnc_node import (  # noqa: F401
     allowed_text, GncNode, loop_views, refusal_text, SHELL_SPECS, Validator)
 from marine_gnc.nodes.messages import (  # noqa: F401
-    diag_level, make_odom, make_path, make_pose, make_wrench, quat_msg, sec_to_stamp)
+    diag_level, make_odom, make_path, make_pose, make_wrench, quat_msg, sec_to_stamp,
+    set_quat)
 from marine_gnc.nodes.process import (  # noqa: F401
     build_node, check_overrides, closest_name, exit_now, fixed_parameters, help_text,
     init_process, make_executor, override_names, rcl_argument_error, ros_overrides, run,

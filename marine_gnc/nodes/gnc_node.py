@@ -318,7 +318,7 @@ class GncNode(Node):
         deliver = callback if bounded is None else checked
         if read is None:
             return deliver
-        if gate is None:        # /clock among them: it sets the clock, so no memo
+        if gate is None:        # FUTURE_EXEMPT: /clock (it sets the clock) and commands
             def on_msg(msg) -> None:
                 recv[cell[0]] = read(msg)
                 deliver(msg)
@@ -816,7 +816,8 @@ class GncNode(Node):
         Inside the callback of a stamped input (not /clock), the reading of its first
         call: the time the message is handled at, for all its checks and its step alike
         (rclpy's ``Clock.now`` builds a ``Time``, and one message read the clock up to five
-        times: 5 % of ``make demo``).
+        times: 5 % of ``make demo``). One memo per node: the package's executors run a
+        node's callbacks one at a time (not a ``MultiThreadedExecutor``).
         """
         memo = self._clock_memo
         if memo is None:

@@ -78,10 +78,16 @@ def diag_level(status: DiagnosticStatus) -> int:
 
 
 # --------------------------------------------------------------------------- builders
+def set_quat(q: Quaternion, phi: float, theta: float, psi: float) -> Quaternion:
+    """``q`` (a message's own Quaternion field) set to zyx Euler angles (Fossen (2.18)), in
+    place: a message comes with its quaternion, and building a second one costs 5 us."""
+    q.x, q.y, q.z, q.w = quat_xyzw(phi, theta, psi)
+    return q
+
+
 def quat_msg(phi: float, theta: float, psi: float) -> Quaternion:
     """Quaternion message of zyx Euler angles (Fossen (2.18))."""
-    x, y, z, w = quat_xyzw(phi, theta, psi)
-    return Quaternion(x=x, y=y, z=z, w=w)
+    return set_quat(Quaternion(), phi, theta, psi)
 
 
 def make_odom(eta: np.ndarray, nu: np.ndarray, stamp: Time,
@@ -95,8 +101,7 @@ def make_odom(eta: np.ndarray, nu: np.ndarray, stamp: Time,
     m.child_frame_id = child_frame_id
     m.pose.pose.position.x = float(eta[0])
     m.pose.pose.position.y = float(eta[1])
-    q = m.pose.pose.orientation         # filled in place: a new Quaternion costs 5 us
-    q.x, q.y, q.z, q.w = quat_xyzw(phi, theta, float(eta[2]))
+    set_quat(m.pose.pose.orientation, phi, theta, float(eta[2]))
     m.twist.twist.linear.x = float(nu[0])
     m.twist.twist.linear.y = float(nu[1])
     m.twist.twist.angular.z = float(nu[2])
@@ -115,8 +120,7 @@ def make_pose(eta: np.ndarray, stamp: Time, frame_id: str = MAP_NED) -> PoseStam
     m.header.frame_id = frame_id
     m.pose.position.x = float(eta[0])
     m.pose.position.y = float(eta[1])
-    q = m.pose.orientation
-    q.x, q.y, q.z, q.w = quat_xyzw(0.0, 0.0, float(eta[2]))
+    set_quat(m.pose.orientation, 0.0, 0.0, float(eta[2]))
     return m
 
 

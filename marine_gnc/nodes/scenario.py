@@ -59,7 +59,7 @@ import yaml
 from marine_gnc.runs import analysis
 from marine_gnc.bags import BagWriter, header_stamp_ns, NAMESPACE_KEY, qos_profile_dict
 from marine_gnc.core.config import ConfigError
-from marine_gnc.loops.plant import datum_radians, is_craft_vessel
+from marine_gnc.loops.plant import is_craft_vessel
 from marine_gnc.models.craft import load_craft
 from marine_gnc.models.vessel import load_vessel
 from marine_gnc.core.names import ACTIVE_LEG
@@ -67,7 +67,7 @@ from marine_gnc.nodes import common as c
 from marine_gnc.nodes.stack import check_parameters, IntraProcess, node_class, NODES
 from marine_gnc.runs import cli, use_cases
 from marine_gnc.runs.batch import (add_run_arguments, prepare, report, run_in_process,
-                                   write_outputs)
+                                   run_info, write_outputs)
 from marine_gnc.runs.cluster import single_blas_thread
 from marine_gnc.runs.scenario import (AUTOPILOT_SETPOINTS, craft_figures, judge_figures,
                                       Scenario)
@@ -408,11 +408,6 @@ class _ScenarioRun:
         self.sc, self.out, self.params, self.effective = sc, out, params, effective
         self.ns, self.composed, self.quiet = ns, composed, quiet
         self.sim_p = effective['simulator']
-        self.datum = datum_radians(self.sim_p)  # datum_lat_deg/lon_deg, or the deprecated radians
-        self.wave_tp = float(self.sim_p.get('wave_tp', 9.0))
-        win = self.sim_p.get('gnss_dropout_windows', [])
-        self.dropout = (float(win[0]), float(win[1])) if len(win) >= 2 and win[1] > win[0] \
-            else None
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parents[2])
         env['PYTHONPATH'] = root + os.pathsep + env.get('PYTHONPATH', '')
@@ -436,8 +431,9 @@ class _ScenarioRun:
         self.bag_path = self.out / 'bag' if record_bag else Path(self.scratch.name) / 'bag'
         self.topics = recorded_topics(self.sc)
         self.bag = open_bag(self.bag_path, self.topics, self.ns)
-        info = analysis.RunInfo.from_scenario(self.sc, self.wave_tp, self.dropout, self.datum,
-                                              self.sc.vessel)
+        # the simulator's parameters in all (its file's, the run's own): run_info's datum,
+        # wave period and dropout
+        info = run_info(self.sc, {'simulator': self.sim_p})
         self.bag.set_custom_data(analysis.RUN_INFO_KEY, info.to_json())
 
     def start_ros(self, wall_timeout: float | None) -> None:
@@ -574,14 +570,10 @@ class _ScenarioRun:
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
 
-    def summary(self, record_bag: bool) -> tuple[analysis.BagRun, dict]:
+    def summary(self) -> tuple[analysis.BagRun, dict]:
         """The run read back from its bag and its summary: the figures, the criteria judged,
-        and what the run was (law, seed, timing, messages, exit codes, diagnostics).
-
-        Parameters
-        ----------
-        record_bag : bool
-            The bag is kept (its path goes into the summary).
+        and what the run was (law, seed, timing, messages, exit codes, diagnostics; the bag's
+        path when it is kept).
 
         Returns
         -------
@@ -611,18 +603,16 @@ class _ScenarioRun:
             'lockstep_misses': node.lockstep_misses if node.lockstep_misses is not None
             else int(sim_diag[2].get('lockstep_misses', -1)) if sim_diag else None,
             'messages': node.counts, 'exit_codes': self.codes,
-            'bag': str(self.out / 'bag') if record_bag else None,
+            'bag': str(self.bag_path) if self.scratch is None else None,
             'nodes_diagnostics': {k: {'level': v[0], 'message': v[1]} for k, v in diag.items()},
         })
         return run, summary
 
-    def finish(self, record_bag: bool, make_plot: bool) -> tuple[int, dict]:
+    def finish(self, make_plot: bool) -> tuple[int, dict]:
         """Judge the run, write its outputs, remove a scratch bag, print the summary.
 
         Parameters
         ----------
-        record_bag : bool
-            The bag is kept.
         make_plot : bool
             Write ``dp.png`` besides ``summary.json``.
 
@@ -633,7 +623,7 @@ class _ScenarioRun:
         summary : dict
             The summary written.
         """
-        run, summary = self.summary(record_bag)
+        run, summary = self.summary()
         code = 0
         if self.broke:
             summary['error'] = self.broke
@@ -676,7 +666,7 @@ def run_scenario(sc: Scenario, out: Path, overrides: dict, quiet: bool = False,
     run.open_bag(record_bag)
     run.start_ros(wall_timeout)
     run.play()
-    return run.finish(record_bag, make_plot)
+    return run.finish(make_plot)
 
 
 def _run_composed(node: Collector, ex: IntraProcess, others: list, built: list, quiet: bool,

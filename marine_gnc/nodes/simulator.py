@@ -268,8 +268,7 @@ class Simulator(c.GncNode):
         imu = Imu()
         imu.header.stamp = stamp
         imu.header.frame_id = c.IMU_FRD
-        q = imu.orientation             # filled in place: a new Quaternion costs 5 us
-        q.x, q.y, q.z, q.w = c.quat_xyzw(out.roll_pitch[0], out.roll_pitch[1], m.heading)
+        c.set_quat(imu.orientation, out.roll_pitch[0], out.roll_pitch[1], m.heading)
         av, hv = out.attitude_var, out.heading_var
         imu.orientation_covariance = [av, 0.0, 0.0, 0.0, av, 0.0, 0.0, 0.0, hv]
         (imu.angular_velocity.x, imu.angular_velocity.y,

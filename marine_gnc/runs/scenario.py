@@ -379,20 +379,24 @@ def _observer_figures(sc, a: dict, crit: dict, wave_period: float,
     ok = common >= start
     if dropout is not None:
         settle = dropout[1] + crit.get('reconverge_time', 60.0)
-        ok &= ~((common >= dropout[0]) & (common < settle))
+        ok &= ~_between(common, dropout[0], settle)
     obs = {'position_rms': metrics.rms(epos[ok]),
            'heading_rms_deg': math.degrees(metrics.rms(ehead[ok])),
            'samples': int(ok.sum())}
     if dropout is not None:
-        d = (common >= dropout[0]) & (common < dropout[1])
-        rt = crit.get('reconverge_time', 60.0)
-        after = (common >= dropout[1] + rt) & (common < dropout[1] + rt + 60.0)
+        d = _between(common, *dropout)
+        after = _between(common, settle, settle + 60.0)
         obs['dropout'] = list(dropout)
         obs['dropout_max_error'] = float(epos[d].max()) if d.any() else math.nan
         obs['after_dropout_max_error'] = float(epos[after].max()) if after.any() \
             else math.nan
     obs['wf_power_ratio'] = _wf_power_ratios(sc, a, start, wave_period, dropout)
     return obs
+
+
+def _between(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    """Mask of t0 <= t < t1 (half-open, unlike ``metrics.window_mask``)."""
+    return (t >= t0) & (t < t1)
 
 
 def _wf_power_ratios(sc, a: dict, start: float, wave_period: float,
@@ -423,7 +427,7 @@ def _wf_power_ratios(sc, a: dict, start: float, wave_period: float,
     ratios = {}
     steady = metrics.window_mask(a['gnss_t'], start, sc.duration)
     if dropout is not None:
-        steady &= ~((a['gnss_t'] >= dropout[0]) & (a['gnss_t'] < dropout[1]))
+        steady &= ~_between(a['gnss_t'], *dropout)
     if steady.sum() > 64:
         tg = a['gnss_t'][steady]
         fs = 1.0 / float(np.median(np.diff(tg)))
