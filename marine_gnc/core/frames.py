@@ -144,7 +144,24 @@ def attitude_wire(phi: float, theta: float, psi: float) -> tuple[float, float, f
 
 def heading_wire(psi: float, phi: float = 0.0, theta: float = 0.0) -> float:
     """The heading a receiver decodes from an orientation sent as (phi, theta, psi)."""
+    if phi == 0.0 == theta and math.copysign(1.0, phi) == 1.0 == math.copysign(1.0, theta):
+        return _level_heading_wire(psi)
     return attitude_wire(phi, theta, psi)[2]
+
+
+def _level_heading_wire(psi: float) -> float:
+    """:func:`heading_wire` at roll and pitch +0.0, to the bit (the DP loop's case, twice
+    a period): the operations of quat_floats, rotation_rows and euler_of that remain when
+    cos(0) = 1 and sin(0) = +0 are put in (x = y = +-0, so x y, x x and y y are +0; the
+    +0 added below keeps the sign of a zero sum as there). A sixth of the cost."""
+    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
+    z = sy - 0.0 * cy
+    w = cy + 0.0 * sy
+    n = math.sqrt(z * z + w * w)
+    if not math.isfinite(n) or n < 1e-9:
+        raise ValueError('quaternion has zero or non-finite norm')
+    z, w = z / n, w / n
+    return math.atan2(2 * (0.0 + z * w), 1 - 2 * (0.0 + z * z))
 
 
 def body_vector(x: float, y: float, z: float, body_frd: bool) -> np.ndarray:
@@ -161,9 +178,18 @@ def finite(*values: Any) -> bool:
     """True when every number in every argument is finite."""
     try:
         for v in values:
-            # a message field is a float: math.isfinite is a tenth of the array check
-            if not (math.isfinite(v) if type(v) is float
-                    else np.isfinite(np.asarray(v, dtype=float)).all()):
+            # a message field is a float (or a list of them): math.isfinite is a tenth of
+            # the array check
+            if type(v) is float:
+                ok = math.isfinite(v)
+            elif type(v) is list:
+                try:
+                    ok = all(map(math.isfinite, v))
+                except TypeError:          # not flat numbers: numpy decides
+                    ok = np.isfinite(np.asarray(v, dtype=float)).all()
+            else:
+                ok = np.isfinite(np.asarray(v, dtype=float)).all()
+            if not ok:
                 return False
         return True
     except (TypeError, ValueError):

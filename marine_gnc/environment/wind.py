@@ -62,11 +62,12 @@ class Wind:
 
 def relative_wind_body(v_w_ned: np.ndarray, psi: float, nu: np.ndarray) -> np.ndarray:
     """Velocity of the vessel relative to the air, (u_rw, v_rw) = (u - u_w, v - v_w) in BODY."""
-    return np.array(_relative_wind(v_w_ned, psi, nu))
+    return np.array(relative_wind_floats(v_w_ned, psi, nu))
 
 
-def _relative_wind(v_w_ned, psi: float, nu) -> tuple[float, float]:
-    # in Python floats (the same operations as on numpy scalars, cheaper)
+def relative_wind_floats(v_w_ned, psi: float, nu) -> tuple[float, float]:
+    """:func:`relative_wind_body` as two floats (the same operations as on numpy scalars,
+    cheaper); ``nu`` needs only (u, v)."""
     c, s = math.cos(psi), math.sin(psi)
     wn, we = float(v_w_ned[0]), float(v_w_ned[1])
     u_w = c * wn + s * we
@@ -95,7 +96,7 @@ def wind_force(coef, L: float, v_w_ned: np.ndarray, psi: float, nu: np.ndarray) 
 
 def wind_force_floats(coef, L: float, v_w_ned, psi: float, nu) -> tuple[float, float, float]:
     """:func:`wind_force` as three floats."""
-    u_rw, v_rw = _relative_wind(v_w_ned, psi, nu)
+    u_rw, v_rw = relative_wind_floats(v_w_ned, psi, nu)
     V2 = u_rw * u_rw + v_rw * v_rw
     if V2 == 0.0:
         return 0.0, 0.0, 0.0

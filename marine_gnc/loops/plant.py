@@ -507,17 +507,18 @@ class VesselPlantLoop(PlantLoop):
         reason = self.stamps.check(topic, t, allow_equal=True)
         if reason:
             raise self.refuse(topic, reason)
-        thrust = self.plant.thrust_cmd.copy()
-        angle = self.plant.angle_cmd.copy()
+        # lists, not per-element numpy stores (a dozen of them cost more than the rest)
+        thrust = self.plant.thrust_cmd.tolist()
+        angle = self.plant.angle_cmd.tolist()
+        index, lay = self.layout.index, self.layout.thrusters
         for k, name in enumerate(names):
-            i = self._actuator(topic, self.layout.index, name)
-            th = self.layout.thrusters[i]
-            thrust[i] = effort[k] if use_effort else th.thrust_from_speed(velocity[k])
+            i = self._actuator(topic, index, name)
+            thrust[i] = effort[k] if use_effort else lay[i].thrust_from_speed(velocity[k])
             if position:
                 angle[i] = position[k]
         self.stamps.accept(topic, t)
-        self.plant.thrust_cmd = thrust
-        self.plant.angle_cmd = angle
+        self.plant.thrust_cmd = np.array(thrust, dtype=float)
+        self.plant.angle_cmd = np.array(angle, dtype=float)
         self.plant.tau_ideal = None
         self.mode = 'actuators'
         self._fresh_command(t)

@@ -106,6 +106,10 @@ class ThrusterLayout:
                               for i, t in enumerate(self.thrusters) if t.kind == 'azimuth']
         self._single_cols = [(i, col[(i, 'y' if t.kind == 'tunnel' else 'x')])
                              for i, t in enumerate(self.thrusters) if t.kind != 'azimuth']
+        # index()'s table (the first actuator of a name, as a search in order would find)
+        self._index: dict[str, int] = {}
+        for i, t in enumerate(self.thrusters):
+            self._index.setdefault(t.name, i)
         # shaft_speeds' thrust coefficients: Thruster.k_thrust once, not per call
         self._k_thrust = [t.k_thrust for t in self.thrusters]
         self._B_ext.setflags(write=False)
@@ -212,10 +216,7 @@ class ThrusterLayout:
 
     def index(self, name: str) -> int:
         """Index of the actuator called ``name`` (KeyError if none)."""
-        for i, t in enumerate(self.thrusters):
-            if t.name == name:
-                return i
-        raise KeyError(name)
+        return self._index[name]
 
     @property
     def time_constants_dof(self) -> np.ndarray:
@@ -286,19 +287,23 @@ class ThrusterDynamics:
         thrust, angle = self.thrust.tolist(), self.angle.tolist()
         failed = self.failed.tolist()
         pi, two_pi = math.pi, 2.0 * math.pi
+        # The clamps as conditional expressions: min(max(x, lo), hi) to the bit (also for
+        # NaN and signed zeros), without two built-in calls per clamp.
         for i, (lo, hi, decay, lim, lim_a) in enumerate(per):
             if failed[i]:
                 thrust[i] = 0.0
                 continue
-            cmd = min(max(cmds[i], lo), hi)
+            cmd = cmds[i]
+            cmd = lo if cmd < lo else (hi if cmd > hi else cmd)
             # Exact first-order response over dt, then the rate limit.
             T = thrust[i]
-            target = cmd + (T - cmd) * decay
-            thrust[i] = T + min(max(target - T, -lim), lim)
+            d = cmd + (T - cmd) * decay - T
+            thrust[i] = T + (-lim if d < -lim else (lim if d > lim else d))
             if lim_a is not None:
                 # ssa (kinematics) written out: the same float operations
                 da = (angle_cmds[i] - angle[i] + pi) % two_pi - pi
-                angle[i] = (angle[i] + min(max(da, -lim_a), lim_a) + pi) % two_pi - pi
+                da = -lim_a if da < -lim_a else (lim_a if da > lim_a else da)
+                angle[i] = (angle[i] + da + pi) % two_pi - pi
         self.thrust[:] = thrust
         self.angle[:] = angle
 

@@ -288,19 +288,22 @@ class DPStack:
 
     def _control(self, e, now: float) -> None:
         """One estimate through the controller and the allocation to the plant."""
-        eta = np.array([e.eta[0], e.eta[1], frames.heading_wire(float(e.eta[2]))])
-        nu = np.array([e.nu[0], e.nu[1], e.nu[2]])
+        n, east, psi = e.eta.tolist()
+        eta = np.array([n, east, frames.heading_wire(psi)])
+        nu = np.array(e.nu, dtype=float)
         if self.record:
             self.trace.state.append(_odom_row(e.t, e.eta, nu))
-        bias = np.array([e.bias[0], e.bias[1], e.bias[2]])
+        bias = np.array(e.bias, dtype=float)
         taus = self.dp.on_state(eta, nu, e.t, now) + self.dp.on_bias(bias, e.t, now)
         for t_tau, tau in taus:
             self._allocate(float(t_tau), np.asarray(tau, dtype=float), now)
 
     def _allocate(self, t_tau: float, tau: np.ndarray, now: float) -> None:
-        tau6 = np.array([tau[0], tau[1], 0.0, 0.0, 0.0, tau[2]])
+        X, Y, N = tau.tolist()
+        row = (X, Y, 0.0, 0.0, 0.0, N)
+        tau6 = np.array(row)
         if self.record:
-            self.trace.tau.append((t_tau,) + tuple(tau6.tolist()))
+            self.trace.tau.append((t_tau,) + row)
         try:
             res = self.alloc.on_tau(tau6, t_tau, now)
         except Refused as exc:
@@ -313,7 +316,7 @@ class DPStack:
 
     def _command(self, res) -> None:
         """An allocation output: the command to the plant, the achieved tau to the observer."""
-        achieved = np.array([res.tau_achieved[0], res.tau_achieved[1], res.tau_achieved[2]])
+        achieved = np.array(res.tau_achieved[:3], dtype=float)
         pos, vel, eff = res.position, res.velocity, res.effort
         if self.record:
             self.trace.command.append((res.t,) + tuple(pos) + tuple(vel) + tuple(eff))

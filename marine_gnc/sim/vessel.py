@@ -14,7 +14,7 @@ import numpy as np
 
 from marine_gnc.environment import Current, WaveMotion, Wind
 from marine_gnc.environment.waves import wave_drift_force_floats
-from marine_gnc.environment.wind import relative_wind_body, wind_force_floats
+from marine_gnc.environment.wind import relative_wind_floats, wind_force_floats
 from marine_gnc.core.kinematics import Rz
 from marine_gnc.models.thrusters import ThrusterDynamics
 from marine_gnc.models.vessel import VesselModel
@@ -88,7 +88,7 @@ class Plant:
         self.dt = dt
         self.t = 0.0
         self.x = np.zeros(6) if x0 is None else np.asarray(x0, dtype=float).copy()
-        self.nu_dot = np.zeros(3)
+        self._nu_dot = (0.0, 0.0, 0.0)
         self.thrusters = ThrusterDynamics(vessel.layout)
         self.thrust_cmd = np.zeros(vessel.layout.n)
         self.angle_cmd = np.zeros(vessel.layout.n)
@@ -100,7 +100,7 @@ class Plant:
         self.gyro = Gyrocompass()
         self.rate_gyro = RateGyro()
         self.configure(env or EnvironmentSettings())
-        self.tau_env = np.zeros(3)
+        self._tau_env = (0.0, 0.0, 0.0)
 
     def configure(self, env: EnvironmentSettings) -> None:
         """(Re)build the environment; live changes keep the WF state continuous."""
@@ -166,29 +166,44 @@ class Plant:
             g = 0.5 * (a * a + b * b)
             dX, dY, dN = g * dX, g * dY, g * dN
         te = (wX + dX, wY + dY, wN + dN)
-        self.tau_env = np.array(te)
+        self._tau_env = te
         ta = (self.thrusters.tau_floats() if self.tau_ideal is None
               else np.asarray(self.tau_ideal, dtype=float).tolist())
         tau = (ta[0] + te[0], ta[1] + te[1], ta[2] + te[2])
         x_new = self.vessel.step_floats(x, tau, self.current.velocity(), dt)
-        self.nu_dot = np.array([(x_new[3] - x[3]) / dt, (x_new[4] - x[4]) / dt,
-                                (x_new[5] - x[5]) / dt])
+        self._nu_dot = ((x_new[3] - x[3]) / dt, (x_new[4] - x[4]) / dt, (x_new[5] - x[5]) / dt)
         self.x = np.array(x_new)
         if self.tau_ideal is None:
             self.thrusters.step(self.thrust_cmd, self.angle_cmd, dt)
         self.t += dt
 
+    @property
+    def nu_dot(self) -> np.ndarray:
+        """LF body acceleration [u_dot, v_dot, r_dot] over the last step."""
+        return np.array(self._nu_dot)
+
+    @property
+    def tau_env(self) -> np.ndarray:
+        """Force of wind and wave drift on the hull over the last step, BODY."""
+        return np.array(self._tau_env)
+
     def measure(self, want_gnss: bool = True) -> Measurements:
         """Sample the sensors at the current time (GNSS only when due and available)."""
-        eta_w = self.waves.eta_w
-        eta_tot = self.x[:3] + eta_w
+        # In Python floats where the operands are scalars: the same operations, in the same
+        # order, as on the arrays (eta_w_dot of the WF model written out for yaw).
+        waves = self.waves
+        eta_w = waves.eta_w
+        n, e, psi, u, v, r = self.x.tolist()
         gnss = None
         if want_gnss and self.gnss.available(self.t):
-            gnss = self.gnss.measure(eta_tot, self.rng_sensor, self.t)
-        heading = self.gyro.measure(eta_tot[2], self.rng_sensor, self.t)
-        r_tot = self.x[5] + self.waves.eta_w_dot[2]
+            gnss = self.gnss.measure(self.x[:3] + eta_w, self.rng_sensor, self.t)
+        x_yaw, psi_w = waves.x[2].tolist()
+        heading = self.gyro.measure(psi + psi_w, self.rng_sensor, self.t)
+        w0, lam = waves.w0, waves.damping
+        r_tot = r + (-w0 * w0 * x_yaw - 2.0 * lam * w0 * psi_w)
         rates = self.rate_gyro.measure(np.array([0.0, 0.0, r_tot]), self.rng_sensor)
-        u, v, r = self.x[3:]
-        accel = np.array([self.nu_dot[0] - r * v, self.nu_dot[1] + r * u, -self.vessel.g])
-        rw = relative_wind_body(self.wind.velocity_ned, self.x[2], self.x[3:])
-        return Measurements(self.t, gnss, heading, rates, accel, -rw, eta_w)
+        u_dot, v_dot, _ = self._nu_dot
+        accel = np.array([u_dot - r * v, v_dot + r * u, -self.vessel.g])
+        u_rw, v_rw = relative_wind_floats(self.wind.velocity(), psi, (u, v))
+        return Measurements(self.t, gnss, heading, rates, accel, np.array([-u_rw, -v_rw]),
+                            eta_w)
