@@ -109,14 +109,37 @@ class ReferenceModel3:
                      allow_inf=True),
                _vec3('a_max', self.a_max if a_max is None else a_max, positive=True,
                      allow_inf=True))
+        for a in new:
+            # read-only: the per-DOF float parameters of update (_dof_params) are built from
+            # them, an in-place change would leave those behind
+            a.flags.writeable = False
         self.wn, self.zeta, self.v_max, self.a_max = new
         self._saturated = bool(np.any(np.isfinite(self.v_max)) or np.any(np.isfinite(self.a_max)))
         self._Phi: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._per_dof_limits()
 
+    def __setstate__(self, state: dict) -> None:
+        # a copy (copy.deepcopy, pickle) gets writeable arrays: read-only again, as built
+        self.__dict__.update(state)
+        for k in ('wn', 'zeta', 'v_max', 'a_max', '_v_lim', '_a_lim'):
+            if k in state:
+                state[k].flags.writeable = False
+
     def _per_dof_limits(self) -> None:
         """The limits the field uses are v_max and a_max per DOF (the normal case)."""
-        self._v_lim, self._a_lim = self.v_max, self.a_max
+        self._set_limits(self.v_max, self.a_max)
+
+    def _set_limits(self, v_lim: np.ndarray, a_lim: np.ndarray) -> None:
+        """The limits the field uses (read-only), and the per-DOF parameters of the float
+        RK4 of :meth:`update` from them: (wn, wn^2, 2 zeta wn, v_lim, a_lim) per DOF. The
+        only writer of the limits, called by every change of them or of wn and zeta
+        (:meth:`configure` through :meth:`_per_dof_limits`)."""
+        v_lim.flags.writeable = False
+        a_lim.flags.writeable = False
+        self._v_lim, self._a_lim = v_lim, a_lim
+        self._dof_params = tuple(
+            (w, w * w, 2.0 * z * w, vm, am) for w, z, vm, am in
+            zip(self.wn.tolist(), self.zeta.tolist(), v_lim.tolist(), a_lim.tolist()))
 
     @property
     def saturated(self) -> bool:
@@ -159,9 +182,10 @@ class ReferenceModel3:
             self._per_dof_limits()
             return
         cos = np.abs(d) / n
-        self._v_lim, self._a_lim = self.v_max.copy(), self.a_max.copy()
-        self._v_lim[[i, j]] = min(self.v_max[i], self.v_max[j]) * cos
-        self._a_lim[[i, j]] = min(self.a_max[i], self.a_max[j]) * cos
+        v_lim, a_lim = self.v_max.copy(), self.a_max.copy()
+        v_lim[[i, j]] = min(self.v_max[i], self.v_max[j]) * cos
+        a_lim[[i, j]] = min(self.a_max[i], self.a_max[j]) * cos
+        self._set_limits(v_lim, a_lim)
 
     def restart_dof(self, i: int, value: float) -> None:
         """Restart DOF ``i`` at rest at ``value`` (the setpoint kept): the reference then
@@ -219,23 +243,6 @@ class ReferenceModel3:
             self._Phi[dt] = (Phi, Gam)
         return self._Phi[dt]
 
-    @staticmethod
-    def _field(rf: float, x: float, v: float, w: float, ww: float, zw2: float, r: float,
-               v_max: float, a_max: float) -> tuple[float, float, float]:
-        """The saturated vector field of the cascade of one DOF at (r_f, x, v), in Python
-        floats.
-
-        The same IEEE operations in the same order as the former array form over the three
-        DOF (bit for bit); the DOF are decoupled, and a dozen numpy calls on 3-vectors cost
-        more than this arithmetic.
-        """
-        v_s = min(max(v, -v_max), v_max)
-        a = min(max(ww * (rf - x) - zw2 * v_s, -a_max), a_max)
-        # At the velocity limit, stop accelerating further outwards (no wind-up of v).
-        if abs(v) >= v_max and (a > 0) - (a < 0) == (v > 0) - (v < 0):
-            a = 0.0
-        return w * (r - rf), v_s, a
-
     def field_reference(self, s: np.ndarray) -> np.ndarray:
         """The saturated vector field of the cascade on arrays, the oracle of the per-DOF
         float RK4 in :meth:`update` (issue 23).
@@ -289,37 +296,78 @@ class ReferenceModel3:
             w, z = self.wn, self.zeta
             self._a = w * w * (self._rf - self._x) - 2.0 * z * w * self._v
         else:
-            h, d6 = 0.5 * dt, dt / 6.0
-            f = self._field
-            rfs, xs, vs = self._rf.tolist(), self._x.tolist(), self._v.tolist()
-            acc = [0.0, 0.0, 0.0]
-            for i, (w, z, r, vm, am) in enumerate(zip(self.wn.tolist(), self.zeta.tolist(),
-                                                      self._r.tolist(), self._v_lim.tolist(),
-                                                      self._a_lim.tolist())):
-                p = (w, w * w, 2.0 * z * w, r, vm, am)
-                rf0, x0, v0 = rfs[i], xs[i], vs[i]
-                a1, b1, c1 = f(rf0, x0, v0, *p)
-                a2, b2, c2 = f(rf0 + h * a1, x0 + h * b1, v0 + h * c1, *p)
-                a3, b3, c3 = f(rf0 + h * a2, x0 + h * b2, v0 + h * c2, *p)
-                a4, b4, c4 = f(rf0 + dt * a3, x0 + dt * b3, v0 + dt * c3, *p)
-                rf = rf0 + d6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                x = x0 + d6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                v = v0 + d6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
-                rfs[i], xs[i], vs[i] = rf, x, min(max(v, -vm), vm)
-                acc[i] = f(rf, x, vs[i], *p)[2]
-            self._rf[:], self._x[:], self._v[:], self._a[:] = rfs, xs, vs, acc
+            return self._update_saturated(float(dt))
         h = self.heading_index
         if h is not None and abs(self._x[h]) > 2.0 * math.pi:
-            # Re-centre the unwrapped heading states by whole turns (keeps them bounded).
-            shift = 2.0 * math.pi * round(self._x[h] / (2.0 * math.pi))
-            self._x[h] -= shift
-            self._rf[h] -= shift
-            self._r[h] -= shift
+            self._recentre(h)
         return self.output()
+
+    def _recentre(self, h: int) -> None:
+        """Re-centre the unwrapped heading states by whole turns (keeps them bounded)."""
+        shift = 2.0 * math.pi * round(self._x[h] / (2.0 * math.pi))
+        self._x[h] -= shift
+        self._rf[h] -= shift
+        self._r[h] -= shift
+
+    def _update_saturated(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`update` of a saturated model: per DOF a classical RK4 of :func:`_field`
+        on Python floats (the DOF are decoupled, and a dozen numpy calls on 3-vectors cost
+        more than the arithmetic), v clipped to its limit, a from the field; the matrix form
+        is :meth:`update_reference`. The outputs are built from the floats (the heading
+        wrapped), as :meth:`output` gives them."""
+        h, d6 = 0.5 * dt, dt / 6.0
+        rfs, xs, vs = self._rf.tolist(), self._x.tolist(), self._v.tolist()
+        acc = [0.0, 0.0, 0.0]
+        for i, (r, p) in enumerate(zip(self._r.tolist(), self._dof_params)):
+            rfs[i], xs[i], vs[i], acc[i] = _rk4_dof(rfs[i], xs[i], vs[i], r, p, dt, h, d6)
+        self._rf[:], self._x[:], self._v[:], self._a[:] = rfs, xs, vs, acc
+        k = self.heading_index
+        if k is not None:
+            if abs(xs[k]) > 2.0 * math.pi:
+                self._recentre(k)
+                xs[k] = float(self._x[k])
+            xs[k] = ssa(xs[k])
+        return np.array(xs), np.array(vs), np.array(acc)
 
     def output(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Current (eta_d, eta_d_dot, eta_d_ddot), heading of eta_d wrapped to [-pi, pi)."""
         return self._wrap(self._x.copy()), self._v.copy(), self._a.copy()
+
+
+def _field(rf: float, x: float, v: float, w: float, ww: float, zw2: float, r: float,
+           vm: float, am: float) -> tuple[float, float, float]:
+    """The saturated vector field of the cascade of one DOF at (r_f, x, v) on Python floats:
+    (r_f', eta_d', eta_d''), :meth:`ReferenceModel3.field_reference` for one DOF.
+
+    ``ww`` = wn^2, ``zw2`` = 2 zeta wn. The same IEEE operations in the same order as the
+    array form (bit for bit); the clips as comparisons, not min(max()) (the same value, a
+    NaN passed on as by min/max, at half the cost of the builtin calls). At the velocity
+    limit the acceleration outwards is zeroed (no wind-up of v): |v| >= vm with sign(a) =
+    sign(v) is v >= vm and a > 0, or v <= -vm and a < 0.
+    """
+    v_s = vm if v > vm else (-vm if v < -vm else v)
+    a = ww * (rf - x) - zw2 * v_s
+    a = am if a > am else (-am if a < -am else a)
+    if (v >= vm and a > 0.0) or (v <= -vm and a < 0.0):
+        a = 0.0
+    return w * (r - rf), v_s, a
+
+
+def _rk4_dof(rf0: float, x0: float, v0: float, r: float, p: tuple, dt: float, h: float,
+             d6: float) -> tuple[float, float, float, float]:
+    """One classical RK4 step of :func:`_field` for one DOF, ``p`` = (wn, wn^2, 2 zeta wn,
+    v_lim, a_lim), h = dt / 2, d6 = dt / 6: (r_f, eta_d, eta_d' clipped to v_lim, eta_d''
+    of the field there)."""
+    w, ww, zw2, vm, am = p
+    a1, b1, c1 = _field(rf0, x0, v0, w, ww, zw2, r, vm, am)
+    a2, b2, c2 = _field(rf0 + h * a1, x0 + h * b1, v0 + h * c1, w, ww, zw2, r, vm, am)
+    a3, b3, c3 = _field(rf0 + h * a2, x0 + h * b2, v0 + h * c2, w, ww, zw2, r, vm, am)
+    a4, b4, c4 = _field(rf0 + dt * a3, x0 + dt * b3, v0 + dt * c3, w, ww, zw2, r, vm, am)
+    rf = rf0 + d6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    x = x0 + d6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+    v = v0 + d6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+    v = vm if v > vm else (-vm if v < -vm else v)
+    return rf, x, v, _field(rf, x, v, w, ww, zw2, r, vm, am)[2]
 
 
 class AutopilotReference:

@@ -576,16 +576,20 @@ class DPControlLoop(Loop):
             self._govern(eta)
         if not self.enabled:
             return None
+        law = self.law
         # a velocity law's command (may switch it to position hold, restarting the reference)
-        command = self._velocity_step(eta, nu, dt) if _is_velocity_law(self.law) else {}
-        eta_d, eta_d_dot, eta_d_ddot = self.ref.update(dt=dt)
+        command = self._velocity_step(eta, nu, dt) if _is_velocity_law(law) else None
+        eta_d, eta_d_dot, eta_d_ddot = self.ref.update(None, dt)
         # wopc needs no environmental estimate: a bias feedforward would cancel the weather
         # force that turns the bow (requires_bias False)
-        bias = self.bias if (self.bias_usable(t)
-                             and getattr(self.law, 'requires_bias', True)) else None
+        bias = self.bias if (getattr(law, 'requires_bias', True)
+                             and self.bias_usable(t)) else None
         try:
-            tau = self.law.update(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias=bias,
-                                  **command)
+            if command:
+                tau = law.update(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias=bias,
+                                 **command)
+            else:       # positional: the common case without a keyword dict to build
+                tau = law.update(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias)
         except ValueError as exc:
             self.last_error = str(exc)
             self.refused[STATE] += 1

@@ -154,8 +154,8 @@ def test_allocation_bookkeeping_equals_the_array_form():
 
 def test_pid_law_is_the_matrix_form_of_its_docstring():
     """The law (13.451) with integral action written out again here, for random states,
-    setpoints, pole-placement gains and dt (the shipped law is the matrix form itself since
-    issue 23: the test guards it against a new hand-optimised version)."""
+    setpoints, pole-placement gains and dt (the shipped law is on floats since issue 29;
+    its branches against PIDLaw._law_reference are in test_fast_paths_control.py)."""
     rng = np.random.default_rng(6)
     worst, n = 0.0, 0
     for _ in range(1000):

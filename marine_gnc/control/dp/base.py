@@ -59,6 +59,43 @@ def _vec3(name: str, x, positive: bool = False, nonneg: bool = False) -> np.ndar
     return a.copy()
 
 
+#: the dtype of the vectors :func:`_input_floats` passes on its quick path
+_F64 = np.dtype(np.float64)
+
+
+def _input_floats(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind,
+                  tau_ff) -> list | None:
+    """The inputs of :meth:`DPLaw.update` in their order, the vectors as lists of 3 floats
+    (None for an optional one given as None) and dt as a float, in the common case; None
+    otherwise.
+
+    The common case: every vector given is a float64 numpy array of shape (3,), the sum of
+    all their entries is finite (then so is every entry: an Inf or NaN makes every later
+    partial sum non-finite), and dt is a positive finite number. Anything else (None for
+    eta, nu or eta_d, a list, a scalar, a wrong shape, a NaN, a sum that overflows) gives
+    None: :meth:`DPLaw._inputs` then checks each input with :func:`_vec3` and raises its
+    texts. One pass over eight vectors costs a third of eight :func:`_vec3` calls.
+    """
+    if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+        return None
+    vecs = [eta, nu, eta_d, eta_d_dot, eta_d_ddot, bias, tau_wind, tau_ff]
+    total = 0.0
+    for k in range(8):
+        x = vecs[k]
+        if x is None:
+            if k < 3:                   # eta, nu, eta_d are required
+                return None
+        elif type(x) is np.ndarray and x.dtype is _F64 and x.shape == (3,):
+            vecs[k] = v = x.tolist()
+            total += v[0] + v[1] + v[2]
+        else:
+            return None
+    if not math.isfinite(total):
+        return None
+    vecs.insert(5, float(dt))
+    return vecs
+
+
 def gain_param(v) -> np.ndarray | None:
     """A gain parameter value: all zeros means "from pole placement" (None)."""
     a = np.asarray(v, dtype=float)
@@ -242,6 +279,17 @@ class DPLaw:
 
     @staticmethod
     def _inputs(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff):
+        fl = _input_floats(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff)
+        if fl is not None:
+            # the common case checked in one go (_input_floats): the same new arrays as
+            # _vec3 gives, at a third of the cost of eight _vec3 calls
+            eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff = fl
+            return (np.array(eta), np.array(nu), np.array(eta_d),
+                    np.zeros(3) if eta_d_dot is None else np.array(eta_d_dot),
+                    np.zeros(3) if eta_d_ddot is None else np.array(eta_d_ddot), dt,
+                    None if bias is None else np.array(bias),
+                    None if tau_wind is None else np.array(tau_wind),
+                    None if tau_ff is None else np.array(tau_ff))
         eta = _vec3('eta', eta)
         nu = _vec3('nu', nu)
         eta_d = _vec3('eta_d', eta_d)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from marine_gnc.control.dp.base import DPLaw, _vec3, gain_param, pid_gain
+from marine_gnc.control.dp.base import DPLaw, _input_floats, _vec3, gain_param, pid_gain
 from marine_gnc.core.kinematics import Rz, ssa
 from marine_gnc.core.params import ParamSpec, n_values
 
@@ -44,6 +44,9 @@ def pole_placement_gains(M, D, wn=0.08, zeta=1.0, ki_ratio=0.1):
     Ki = ki_ratio * Kp @ W
     return Kp, Kd, Ki
 
+
+#: the period of ssa, for its float form written out in PIDLaw._law_floats
+_TWO_PI = 2.0 * math.pi
 
 #: headings at which :func:`check_pid_design` checks the closed loop (every 5 deg)
 DESIGN_HEADINGS = np.radians(np.arange(0.0, 360.0, 5.0))
@@ -250,10 +253,165 @@ class PIDLaw(DPLaw):
     def _integral_map(self, psi: float) -> np.ndarray:
         return -Rz(psi).T @ self.Ki
 
+    # -- the gains and the model as cached floats --------------------------------------
+    # Kp, Kd, Ki, M and D are read-only arrays behind properties: assigning one (in
+    # __init__, set_gains or from outside) drops the float rows _law reads, so they cannot
+    # go stale, and an in-place change of an array raises instead of leaving the rows behind.
+
+    def _set_matrix(self, name: str, K) -> None:
+        a = np.array(K, dtype=float)
+        a.flags.writeable = False
+        self.__dict__[name] = a
+        self.__dict__['_rows'] = None
+
+    Kp = property(lambda self: self.__dict__['_Kp'],
+                  lambda self, K: self._set_matrix('_Kp', K), doc='Proportional gain (3, 3).')
+    Kd = property(lambda self: self.__dict__['_Kd'],
+                  lambda self, K: self._set_matrix('_Kd', K), doc='Derivative gain (3, 3).')
+    Ki = property(lambda self: self.__dict__['_Ki'],
+                  lambda self, K: self._set_matrix('_Ki', K), doc='Integral gain (3, 3).')
+    M = property(lambda self: self.__dict__['_M'],
+                 lambda self, K: self._set_matrix('_M', K), doc='Mass matrix (3, 3).')
+    D = property(lambda self: self.__dict__['_D'],
+                 lambda self, K: self._set_matrix('_D', K), doc='Linear damping (3, 3).')
+
+    def __setstate__(self, state: dict) -> None:
+        # a copy (copy.deepcopy, pickle) gets writeable arrays: read-only again, as built
+        self.__dict__.update(state)
+        for k in ('_Kp', '_Kd', '_Ki', '_M', '_D'):
+            if k in state:
+                state[k].flags.writeable = False
+
+    def _float_rows(self) -> tuple:
+        """(Kp, Kd, Ki, M, D), each its 9 entries row-major as a tuple of floats (cached
+        until one of them is assigned)."""
+        rows = self.__dict__.get('_rows')
+        if rows is None:
+            rows = tuple(tuple(K.ravel().tolist()) for K in
+                         (self._Kp, self._Kd, self._Ki, self._M, self._D))
+            self.__dict__['_rows'] = rows
+        return rows
+
+    # -- the law -------------------------------------------------------------------------
+
+    def update(self, eta, nu, eta_d, eta_d_dot=None, eta_d_ddot=None, dt: float = 0.1,
+               bias=None, tau_wind=None, tau_ff=None) -> np.ndarray:
+        """One control step (:meth:`DPLaw.update`): the law on Python floats.
+
+        Floats: numpy's fixed cost per call on a 3-vector exceeds its arithmetic; the
+        inputs are checked in one go (:func:`marine_gnc.control.dp.base._input_floats`),
+        anything but the common case goes through :meth:`DPLaw.update`'s checks.
+        """
+        fl = None
+        if type(self)._law is PIDLaw._law:       # a subclass's own _law (wohc) goes below
+            fl = _input_floats(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind,
+                               tau_ff)
+        if fl is None:
+            return super().update(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind,
+                                  tau_ff)
+        tau, commit = self._law_floats(*fl)
+        # a finite sum has finite terms; a sum that overflows takes the check per entry
+        if not (math.isfinite(tau[0] + tau[1] + tau[2]) or all(map(math.isfinite, tau))):
+            raise ValueError('control law produced a non-finite tau; state kept')
+        commit()
+        return np.array(tau)
+
     def _law(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff):
-        # The class docstring's law in matrix form. The unrolled float version it replaces
-        # cost 20 us an update() against 35 us here (timeit, this 2-core machine): 0.15 ms
-        # per simulated second at 10 Hz, not worth its unreadability (issue 23).
+        # the checked arrays of DPLaw._inputs (or of a subclass, wohc) as floats
+        tau, commit = self._law_floats(
+            eta.tolist(), nu.tolist(), eta_d.tolist(), eta_d_dot.tolist(), eta_d_ddot.tolist(),
+            dt, None if bias is None else bias.tolist(),
+            None if tau_wind is None else tau_wind.tolist(),
+            None if tau_ff is None else tau_ff.tolist())
+        return np.array(tau), commit
+
+    def _law_floats(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind, tau_ff):
+        """:meth:`_law_reference` written out on floats (3-sequences; the optional vectors
+        may be None, eta_d_dot and eta_d_ddot too: zeros). Returns (tau as a list, commit).
+
+        R(psi) is (c, s); R^T v = (c v0 + s v1, c v1 - s v0, v2). The same sums as the
+        matrix form in the same order, to round-off (numpy's products may use FMA).
+        """
+        kp, kd, ki, m, d = self.__dict__['_rows'] or self._float_rows()
+        psi = eta[2]
+        c, s = math.cos(psi), math.sin(psi)
+        # e = eta - eta_d, the heading error through ssa (its float form, inline)
+        e0, e1 = eta[0] - eta_d[0], eta[1] - eta_d[1]
+        e2 = (psi - eta_d[2] + math.pi) % _TWO_PI - math.pi
+        z0, z1, z2 = self.z.tolist()
+        # u = Kp e + Ki z (NED), to BODY below
+        u0, u1, u2 = _mv(kp, e0, e1, e2)
+        i0, i1, i2 = _mv(ki, z0, z1, z2)
+        u0, u1, u2 = u0 + i0, u1 + i1, u2 + i2
+        dd0, dd1, dd2 = (0.0, 0.0, 0.0) if eta_d_dot is None else eta_d_dot
+        n0, n1, n2 = c * dd0 + s * dd1, c * dd1 - s * dd0, dd2          # nu_d = R^T eta_d_dot
+        w0, w1, w2 = _mv(kd, nu[0] - n0, nu[1] - n1, nu[2] - n2)
+        t0, t1, t2 = -(c * u0 + s * u1) - w0, -(c * u1 - s * u0) - w1, -u2 - w2
+        # the feedforward of DPLaw._feedforward: model, bias, wind, external
+        ff = None
+        if self.feedforward:
+            a0, a1, a2 = (0.0, 0.0, 0.0) if eta_d_ddot is None else eta_d_ddot
+            f0, f1, f2 = _mv(m, c * a0 + s * a1, c * a1 - s * a0, a2)
+            g0, g1, g2 = _mv(d, n0, n1, n2)
+            ff = [f0 + g0, f1 + g1, f2 + g2]
+        if bias is not None:
+            b0, b1, b2 = bias
+            rb = (c * b0 + s * b1, c * b1 - s * b0, b2)
+            ff = [-x for x in rb] if ff is None else [ff[0] - rb[0], ff[1] - rb[1], ff[2] - rb[2]]
+        for v, sign in ((tau_wind, -1.0), (tau_ff, 1.0)):
+            if v is not None:
+                ff = [sign * x for x in v] if ff is None else [
+                    ff[0] + sign * v[0], ff[1] + sign * v[1], ff[2] + sign * v[2]]
+        if ff is not None:
+            t0, t1, t2 = t0 + ff[0], t1 + ff[1], t2 + ff[2]
+        tm = self.tau_max
+        z_new = (z0 + e0 * dt, z1 + e1 * dt, z2 + e2 * dt)
+        if tm is None:
+            excess = None
+        else:
+            # saturation, conditional integration (anti-windup) and the integral clamp
+            l0, l1, l2 = lim = tm.tolist()
+            s0 = l0 if t0 > l0 else (-l0 if t0 < -l0 else t0)      # min(max()): a NaN kept
+            s1 = l1 if t1 > l1 else (-l1 if t1 < -l1 else t1)
+            s2 = l2 if t2 > l2 else (-l2 if t2 < -l2 else t2)
+            excess = (t0 - s0, t1 - s1, t2 - s2)
+            t0, t1, t2 = s0, s1, s2
+            if excess != (0.0, 0.0, 0.0) and _drives_out(
+                    ki, c, s, (e0 * dt, e1 * dt, e2 * dt), excess):
+                z_new = None                                        # z kept
+            z_new = self._clamp_integral_floats(z_new or (z0, z1, z2), ki, lim) or z_new
+
+        def commit():
+            if z_new is not None:
+                self.z = np.array(z_new)
+            self.saturated = (np.zeros(3, dtype=bool) if excess is None
+                              or excess == (0.0, 0.0, 0.0)
+                              else np.array([x != 0.0 for x in excess]))
+        return [t0, t1, t2], commit
+
+    def _clamp_integral_floats(self, z, ki: tuple, lim: list):
+        """:meth:`DPLaw._clamp_integral` on floats: None when Ki z is within the limits (z
+        kept), else the least-squares z of the clamped force (numpy, a rare branch)."""
+        f0, f1, f2 = _mv(ki, *z)
+        g0, g1 = f0, f1
+        fh = math.hypot(f0, f1)
+        lim_h = max(lim[0], lim[1])
+        if fh > lim_h:
+            q = lim_h / fh
+            g0, g1 = f0 * q, f1 * q
+        g2 = min(max(f2, -lim[2]), lim[2])
+        if g0 == f0 and g1 == f1 and g2 == f2:
+            return None
+        return tuple(np.linalg.lstsq(self.Ki, np.array((g0, g1, g2)), rcond=None)[0].tolist())
+
+    def _law_reference(self, eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias, tau_wind,
+                       tau_ff):
+        """The class docstring's law in matrix form (checked arrays, as :meth:`_law`): the
+        oracle of the float path :meth:`_law_floats` (test_fast_paths_control.py).
+
+        The float path costs a third of this one (issue 29); issue 23 had taken an earlier
+        unrolled version back to this form for readability, when the speed was not needed.
+        """
         R = Rz(eta[2])
         e = eta - eta_d
         e[2] = ssa(e[2])
@@ -267,3 +425,19 @@ class PIDLaw(DPLaw):
             self.z = z_new
             self.saturated = excess != 0.0
         return tau_sat, commit
+
+
+def _mv(K: tuple, x0: float, x1: float, x2: float) -> tuple[float, float, float]:
+    """K x for K given as its 9 entries row-major (floats)."""
+    return (K[0] * x0 + K[1] * x1 + K[2] * x2, K[3] * x0 + K[4] * x1 + K[5] * x2,
+            K[6] * x0 + K[7] * x1 + K[8] * x2)
+
+
+def _drives_out(ki: tuple, c: float, s: float, dz: tuple, excess: tuple) -> bool:
+    """True when the integrator step dz would drive a saturated DOF further beyond its
+    limit (:meth:`DPLaw._integrate`): sign(dtau) = sign(excess) where excess != 0, with
+    dtau = -R^T Ki dz."""
+    k0, k1, k2 = _mv(ki, *dz)
+    dtau = (-(c * k0 + s * k1), -(c * k1 - s * k0), -k2)
+    return any(x != 0.0 and (y > 0.0) - (y < 0.0) == (x > 0.0) - (x < 0.0)
+               for x, y in zip(excess, dtau))
