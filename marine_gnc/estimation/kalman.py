@@ -48,9 +48,10 @@ The filter's state and covariance live in a filterpy :class:`filterpy.kalman.Kal
 (``kf.x``, ``kf.P``). Its steps are written out here where that is measurably cheaper, each
 with the figure where it is done: the prediction (filterpy's products without its prior
 copies) and the Joseph-form measurement updates (:func:`joseph_update`,
-:func:`joseph_update_scalar`: H is a sum of unit rows, so (I - K H) P (I - K H)^T + K R K^T
-is a few rank-m corrections instead of filterpy's general inverse, n x n products and deep
-copies; the same in exact arithmetic, test/unit/test_kalman.py compares them). This module
+:func:`joseph_update_scalar`: H is a sum of unit rows, and at the Kalman gain
+(I - K H) P (I - K H)^T + K R K^T is the rank-m correction P - K (H P), instead of filterpy's
+general inverse, n x n products and deep copies; the same in exact arithmetic,
+test/unit/test_kalman.py compares them). This module
 adds what filterpy does not have: separate position and heading updates at their own rates,
 a wrapped heading innovation, the GNSS lever arm, chi-square innovation gating and
 dead-reckoning book-keeping.
@@ -92,6 +93,9 @@ POSITION_ROWS = (slice(6, 8), slice(3, 5))     # y_N = N + N_w, y_E = E + E_w
 HEADING_ROWS = (8, 5)                          # y_psi = psi + psi_w
 #: the index pairs S = blockdiag(I_6, R(psi), R(psi), I_3) rotates (eta and bias North/East)
 _ROTATED = ((6, 7), (9, 10))
+#: the :class:`Counters` fields of a measurement kind: last NIS, accepted, rejected
+_COUNTER_NAMES = {kind: (f'last_{kind}_nis', f'{kind}_accepted', f'{kind}_rejected')
+                  for kind in ('position', 'heading')}
 
 
 @dataclass
@@ -239,22 +243,27 @@ def innovation_nis(y: np.ndarray, S: np.ndarray) -> float:
 
 def joseph_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, c: np.ndarray, S: np.ndarray,
                   rows: tuple[slice, slice]) -> tuple[np.ndarray, np.ndarray]:
-    """Kalman measurement update in Joseph form for two rows H = E_a + E_b.
+    """Kalman measurement update for two rows H = E_a + E_b: the Joseph form at its gain.
 
-    x+ = x + K y and P+ = (I - K H) P (I - K H)^T + K R K^T with K = P H^T S^-1, written
-    out as rank-2 corrections (O(n^2 m) for m rows):
+    x+ = x + K y and P+ = (I - K H) P (I - K H)^T + K R K^T with K = P H^T S^-1,
+    S = H P H^T + R. At this gain K S K^T = (P H^T) K^T, and the Joseph form is
 
-        P+ = P - K (H P) - (P H^T) K^T + K S K^T,      S = H P H^T + R,
+        P+ = P - K (H P),        H P = P[a] + P[b],
 
-    equal in exact arithmetic for any gain and any P, without the n x n products of I - K H.
-    For this H (E_a the rows of the identity at a), H P = P[a] + P[b] and
-    P H^T = P[:, a] + P[:, b].
+    a rank-2 correction, equal in exact arithmetic for any P, also one that is symmetric
+    only to round-off (K S = P H^T needs no symmetry). So P's round-off asymmetry A is
+    damped as the Joseph form damps it, to (I - K H) A (I - K H)^T. P - K (P H^T)^T, the
+    same for a symmetric P, is not: with the asymmetric S of such a P it adds
+    K (H A H^T) K^T to A at every update, and dp_demo's P (condition number about 1e19)
+    diverged within a minute that way. The expanded Joseph form
+    P - K (H P) - (P H^T) K^T + K S K^T written out before gives the same to round-off with
+    two more n x n products (test/unit/test_kalman.py compares with filterpy's product
+    form, test/unit/test_fast_paths_observer.py with the product form over whole runs).
 
     Written here instead of filterpy's ``KalmanFilter.update(z, R, H)``, which forms the
-    same Joseph form with a general inverse of S, the two n x n products with I - K H and
-    deep copies: 5.1 us against 12.7 us for the 2-row update of 15 states (timeit, best of
-    7 interleaved rounds, gate excluded); test/unit/test_kalman.py checks that the two agree
-    to round-off.
+    product form with a general inverse of S, the two n x n products with I - K H and
+    deep copies (12.7 us for the 2-row update of 15 states, timeit); 4.7 us against 7.5 us
+    for the expanded form (best of 15, the same loaded machine).
 
     Parameters
     ----------
@@ -276,20 +285,18 @@ def joseph_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, c: np.ndarray, S:
     (s00, s01), (s10, s11) = S.tolist()
     det = s00 * s11 - s01 * s10
     K = np.dot(c, np.array(((s11 / det, -s01 / det), (-s10 / det, s00 / det))))     # c S^-1
-    r = P[a] + P[b]                                                  # H P
-    P_new = P + np.dot(K, np.dot(S, K.T) - r) - np.dot(c, K.T)
-    return x + np.dot(K, y), P_new
+    return x + np.dot(K, y), P - np.dot(K, P[a] + P[b])
 
 
 def joseph_update_scalar(x: np.ndarray, P: np.ndarray, y: float, c: np.ndarray, s: float,
                          rows: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """:func:`joseph_update` for one row H = e_i^T + e_j^T, on vectors and a scalar S.
 
-    P+ = P + k (s k - r)^T - c k^T with k = c / s and r = H P = P[i] + P[j], the two outer
-    products as one n x 2 by 2 x n product (3.0 us against 3.7 us for two broadcast outer
-    products, timeit). Instead of filterpy's ``KalmanFilter.update`` (see
-    :func:`joseph_update`): 4.1 us against 11.8 us for 15 states (timeit, best of 7
-    interleaved rounds, gate excluded).
+    P+ = P - k r^T with k = c / s and r = H P = P[i] + P[j] (the row, not c^T: see
+    :func:`joseph_update`): one n x 1 by 1 x n product (each entry one rounded product, as
+    an outer product's) and a subtraction, 3.7 us against 5.8 us for the expanded Joseph
+    form P + k (s k - r)^T - c k^T as three stacked rank-1 terms (timeit, 15 states, best
+    of 15, the same loaded machine), and 11.8 us for filterpy's ``KalmanFilter.update``.
 
     Parameters
     ----------
@@ -312,7 +319,7 @@ def joseph_update_scalar(x: np.ndarray, P: np.ndarray, y: float, c: np.ndarray, 
     i, j = rows
     k = c / s
     r = P[i] + P[j]                                                  # H P
-    return x + k * y, P + np.dot(np.array((k, -c)).T, np.array((s * k - r, k)))
+    return x + k * y, P - np.dot(k[:, None], r[None, :])
 
 
 class DPKalmanFilter(PositionWatch):
@@ -449,10 +456,10 @@ class DPKalmanFilter(PositionWatch):
             # one product with the cached basis instead of the five products S Phi_0 S^T,
             # S Q_d0 S^T, S Gamma_0 and the symmetrization of Q_d: 1.9 us against 7.5 us a
             # call (timeit, best of 7, discretize(0.1, 0.3) of the default filter)
-            out = np.dot(rotation_weights(psi), self._discrete(dt))
-            n = NX * NX         # the column blocks of _discrete: Phi, Q_d, Gamma
-            return (out[:n].reshape(NX, NX), out[2 * n:].reshape(NX, 3),
-                    out[n:2 * n].reshape(NX, NX))
+            # the column blocks of _discrete (Phi, Q_d, Gamma) as 33 rows of 15: one reshape
+            # and row slices (contiguous views) instead of three reshapes
+            out = np.dot(rotation_weights(psi), self._discrete(dt)).reshape(33, NX)
+            return out[:NX], out[2 * NX:].reshape(NX, 3), out[NX:2 * NX]
         Phi0, Gam0, Qm, QJ, QK = self._discrete_general(dt)
         _, wJ, wK = rot2_split(self._q_bh[0], self._q_bh[1], psi)
         Qd0 = Qm + wJ * QJ + wK * QK
@@ -514,12 +521,13 @@ class DPKalmanFilter(PositionWatch):
         """Record the NIS of a ``kind`` measurement and count whether it passes the
         chi-square gate of ``dim`` degrees of freedom."""
         counts = self.counters
-        setattr(counts, f'last_{kind}_nis', nis)
+        last, accepted, rejected = _COUNTER_NAMES[kind]     # not formatted every call
+        setattr(counts, last, nis)
         if nis <= self._gate[dim]:
             counts._consecutive[kind] = 0
-            setattr(counts, f'{kind}_accepted', getattr(counts, f'{kind}_accepted') + 1)
+            setattr(counts, accepted, getattr(counts, accepted) + 1)
             return True
-        setattr(counts, f'{kind}_rejected', getattr(counts, f'{kind}_rejected') + 1)
+        setattr(counts, rejected, getattr(counts, rejected) + 1)
         counts._consecutive[kind] += 1
         return False
 
@@ -593,7 +601,8 @@ class DPKalmanFilter(PositionWatch):
         Returns False (and counts nothing) before the filter is initialized, False when gated
         out, True when accepted.
         """
-        psi = finite_scalar('psi', psi)
+        if not (type(psi) is float and math.isfinite(psi)):     # else finite_scalar's psi
+            psi = finite_scalar('psi', psi)
         if not self.initialized:
             return False
         kf = self.kf
@@ -669,7 +678,7 @@ class DPKalmanFilter(PositionWatch):
         observer loop publishes it every IMU tick and checks it once for finite values.
         """
         out = np.concatenate((self.kf.x[XI2.start:], self.kf.P.take(_PUBLISHED_COV)))
-        out[5] = ssa(out[5])
+        out[5] = ssa(out.item(5))      # a Python float: ssa's float path, the same bits
         return out
 
     def state_dict(self) -> dict:

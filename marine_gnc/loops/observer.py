@@ -49,6 +49,9 @@ from marine_gnc.core.params import check_values, defaults, ParamSpec, Registry
 #: fixes buffered ahead of the IMU ticks at most (the oldest is dropped, counted)
 GNSS_BUFFER = 10
 
+#: the tau inputs in order of preference per ``tau_source``
+_TAU_ORDER = {'achieved': (ACHIEVED_TAU, CONTROL_TAU), 'commanded': (CONTROL_TAU,)}
+
 #: the estimator configurations by name
 REGISTRY = Registry('observer')
 
@@ -458,8 +461,10 @@ class ObserverLoop(Loop):
             raise ValueError(f'unknown tau input {topic!r}')
         self.admit_stamp(topic, t, allow_equal=True)
         self.taus[topic] = (np.array(tau3, dtype=float), t)
-        self.tau_first[topic] = min(self.tau_first[topic], self.taus[topic][1])
-        if not self._tau_due():
+        self.tau_first[topic] = min(self.tau_first[topic], t)
+        # no tick held (the usual case: the tau of a tick comes after it ran): nothing to
+        # release, so the due check is skipped, not the tick
+        if self.hold.item is not None and not self._tau_due():
             return self._estimates(self.hold.release())
         return []
 
@@ -505,7 +510,7 @@ class ObserverLoop(Loop):
         out = self.hold.offer(self._tau_due, t, psi, stamp)
         if self.hold.late > late:
             self.events['tau_sync_timeouts'] += 1
-        return self._estimates(out)
+        return [e for e in out if e is not None]        # _estimates, without the call
 
     @staticmethod
     def _estimates(out: list) -> list[Estimate]:
@@ -527,8 +532,8 @@ class ObserverLoop(Loop):
         self.t_filter = t
 
     def _tau_order(self) -> tuple:
-        return ((ACHIEVED_TAU, CONTROL_TAU) if self.values['tau_source'] == 'achieved'
-                else (CONTROL_TAU,))
+        return _TAU_ORDER['achieved' if self.values['tau_source'] == 'achieved'
+                          else 'commanded']
 
     def tau_input(self, t: float) -> np.ndarray:
         """The tau to hold over a step ending at t (see ``tau_source``); zero if none.
@@ -554,9 +559,9 @@ class ObserverLoop(Loop):
         """The tau input for a step from t0 to t: the preferred input whose stream is fresh
         at t and began before t0 (a stream's first message is not used at its own stamp, so
         the start of a run does not depend on arrival order)."""
+        timeout, begun = self.values['tau_timeout'], t0 - 1e-9
         for topic in self._tau_order():
-            _, stamp = self.taus[topic]
-            if t - stamp <= self.values['tau_timeout'] and self.tau_first[topic] < t0 - 1e-9:
+            if t - self.taus[topic][1] <= timeout and self.tau_first[topic] < begun:
                 return topic
         return None
 
@@ -606,9 +611,11 @@ class ObserverLoop(Loop):
         if not f.initialized:
             return None
         v = self.config.published(f)
-        # one vector, one check on Python floats: 0.6 us against 9 us for a numpy check per
-        # array (timeit), the tick's largest cost after the estimator's own steps
-        if not all(map(math.isfinite, v.tolist())):
+        # one vector, one check on Python floats: the sum is finite when every entry is (NaN
+        # and inf propagate, no warning on overflow); only when it is not are the entries
+        # checked. 0.4 us against 0.6 us for the entry check alone, 9 us for numpy's per array
+        vals = v.tolist()
+        if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
             # cannot happen with validated inputs; never publish it, start again instead
             self._log.append(('error', f'non-finite estimate: {self.word} restarted'))
             self.events['non_finite_restart'] += 1
