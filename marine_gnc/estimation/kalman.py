@@ -48,10 +48,9 @@ The filter's state and covariance live in a filterpy :class:`filterpy.kalman.Kal
 (``kf.x``, ``kf.P``). Its steps are written out here where that is measurably cheaper, each
 with the figure where it is done: the prediction (filterpy's products without its prior
 copies) and the Joseph-form measurement updates (:func:`joseph_update`,
-:func:`joseph_update_scalar`: H is a sum of unit rows, and at the Kalman gain
-(I - K H) P (I - K H)^T + K R K^T is the rank-m correction P - K (H P), instead of filterpy's
-general inverse, n x n products and deep copies; the same in exact arithmetic,
-test/unit/test_kalman.py compares them). This module
+:func:`joseph_update_scalar`: H is a sum of unit rows, so (I - K H) P (I - K H)^T + K R K^T
+is a few rank-m corrections instead of filterpy's general inverse, n x n products and deep
+copies; the same in exact arithmetic, test/unit/test_kalman.py compares them). This module
 adds what filterpy does not have: separate position and heading updates at their own rates,
 a wrapped heading innovation, the GNSS lever arm, chi-square innovation gating and
 dead-reckoning book-keeping.
@@ -243,27 +242,22 @@ def innovation_nis(y: np.ndarray, S: np.ndarray) -> float:
 
 def joseph_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, c: np.ndarray, S: np.ndarray,
                   rows: tuple[slice, slice]) -> tuple[np.ndarray, np.ndarray]:
-    """Kalman measurement update for two rows H = E_a + E_b: the Joseph form at its gain.
+    """Kalman measurement update in Joseph form for two rows H = E_a + E_b.
 
-    x+ = x + K y and P+ = (I - K H) P (I - K H)^T + K R K^T with K = P H^T S^-1,
-    S = H P H^T + R. At this gain K S K^T = (P H^T) K^T, and the Joseph form is
+    x+ = x + K y and P+ = (I - K H) P (I - K H)^T + K R K^T with K = P H^T S^-1, written
+    out as rank-2 corrections (O(n^2 m) for m rows):
 
-        P+ = P - K (H P),        H P = P[a] + P[b],
+        P+ = P - K (H P) - (P H^T) K^T + K S K^T,      S = H P H^T + R,
 
-    a rank-2 correction, equal in exact arithmetic for any P, also one that is symmetric
-    only to round-off (K S = P H^T needs no symmetry). So P's round-off asymmetry A is
-    damped as the Joseph form damps it, to (I - K H) A (I - K H)^T. P - K (P H^T)^T, the
-    same for a symmetric P, is not: with the asymmetric S of such a P it adds
-    K (H A H^T) K^T to A at every update, and dp_demo's P (condition number about 1e19)
-    diverged within a minute that way. The expanded Joseph form
-    P - K (H P) - (P H^T) K^T + K S K^T written out before gives the same to round-off with
-    two more n x n products (test/unit/test_kalman.py compares with filterpy's product
-    form, test/unit/test_fast_paths_observer.py with the product form over whole runs).
+    equal in exact arithmetic for any gain and any P, without the n x n products of I - K H.
+    For this H (E_a the rows of the identity at a), H P = P[a] + P[b] and
+    P H^T = P[:, a] + P[:, b].
 
     Written here instead of filterpy's ``KalmanFilter.update(z, R, H)``, which forms the
-    product form with a general inverse of S, the two n x n products with I - K H and
-    deep copies (12.7 us for the 2-row update of 15 states, timeit); 4.7 us against 7.5 us
-    for the expanded form (best of 15, the same loaded machine).
+    same Joseph form with a general inverse of S, the two n x n products with I - K H and
+    deep copies: 5.1 us against 12.7 us for the 2-row update of 15 states (timeit, best of
+    7 interleaved rounds, gate excluded); test/unit/test_kalman.py checks that the two agree
+    to round-off.
 
     Parameters
     ----------
@@ -285,18 +279,20 @@ def joseph_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, c: np.ndarray, S:
     (s00, s01), (s10, s11) = S.tolist()
     det = s00 * s11 - s01 * s10
     K = np.dot(c, np.array(((s11 / det, -s01 / det), (-s10 / det, s00 / det))))     # c S^-1
-    return x + np.dot(K, y), P - np.dot(K, P[a] + P[b])
+    r = P[a] + P[b]                                                  # H P
+    P_new = P + np.dot(K, np.dot(S, K.T) - r) - np.dot(c, K.T)
+    return x + np.dot(K, y), P_new
 
 
 def joseph_update_scalar(x: np.ndarray, P: np.ndarray, y: float, c: np.ndarray, s: float,
                          rows: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """:func:`joseph_update` for one row H = e_i^T + e_j^T, on vectors and a scalar S.
 
-    P+ = P - k r^T with k = c / s and r = H P = P[i] + P[j] (the row, not c^T: see
-    :func:`joseph_update`): one n x 1 by 1 x n product (each entry one rounded product, as
-    an outer product's) and a subtraction, 3.7 us against 5.8 us for the expanded Joseph
-    form P + k (s k - r)^T - c k^T as three stacked rank-1 terms (timeit, 15 states, best
-    of 15, the same loaded machine), and 11.8 us for filterpy's ``KalmanFilter.update``.
+    P+ = P + k (s k - r)^T - c k^T with k = c / s and r = H P = P[i] + P[j], the two outer
+    products as one n x 2 by 2 x n product (3.0 us against 3.7 us for two broadcast outer
+    products, timeit). Instead of filterpy's ``KalmanFilter.update`` (see
+    :func:`joseph_update`): 4.1 us against 11.8 us for 15 states (timeit, best of 7
+    interleaved rounds, gate excluded).
 
     Parameters
     ----------
@@ -319,7 +315,7 @@ def joseph_update_scalar(x: np.ndarray, P: np.ndarray, y: float, c: np.ndarray, 
     i, j = rows
     k = c / s
     r = P[i] + P[j]                                                  # H P
-    return x + k * y, P - np.dot(k[:, None], r[None, :])
+    return x + k * y, P + np.dot(np.array((k, -c)).T, np.array((s * k - r, k)))
 
 
 class DPKalmanFilter(PositionWatch):

@@ -1,14 +1,13 @@
 """The Kalman observer's fast paths against their matrix-form references (issue 29).
 
 - The measurement updates (:func:`marine_gnc.estimation.kalman.joseph_update`,
-  :func:`~marine_gnc.estimation.kalman.joseph_update_scalar`), written as P - K (H P), against
-  the Joseph product form (I - K H) P (I - K H)^T + K R K^T with K = P H^T S^-1 (the book's
-  equation, :func:`joseph_reference`), over a few thousand random covariances spread over ten
-  orders of magnitude and with a round-off asymmetry, to 1e-12 of the prior standard
-  deviations.
+  :func:`~marine_gnc.estimation.kalman.joseph_update_scalar`), the Joseph form written out as
+  rank-m corrections, against the Joseph product form (I - K H) P (I - K H)^T + K R K^T with
+  K = P H^T S^-1 (the book's equation, :func:`joseph_reference`), over a few thousand random
+  covariances spread over ten orders of magnitude and with a round-off asymmetry, to 1e-12
+  of the prior standard deviations.
 - Whole runs: the dp_demo stack with the filter's updates replaced by the product form gives
-  the same estimates to round-off, and P stays symmetric to round-off; the form
-  P - K (P H^T)^T, equal for a symmetric P, does not keep it so (the reason for the form used).
+  the same estimates to round-off, and P stays symmetric to round-off in both.
 - The published vector (:meth:`DPKalmanFilter.published`) is the properties, bit for bit; the
   rotated discretization is S Phi_0 S^T, S Gamma_0, S Q_d0 S^T; the observer loop's finite
   check on the estimate keeps the entry check's outcome (overflowing but finite estimates
@@ -105,16 +104,6 @@ def _product_form(x, P, y, c, S, rows):
     return joseph_reference(x, P, y, H, S - H @ c)
 
 
-def _column_form_scalar(x, P, y, c, s, rows):
-    k = c / s
-    return x + k * y, P - np.outer(k, c)           # P - K (P H^T)^T
-
-
-def _column_form(x, P, y, c, S, rows):
-    K = c @ np.linalg.inv(S)
-    return x + K @ y, P - K @ c.T
-
-
 def _run_dp_demo(t_end: float):
     """dp_demo's stack for t_end s: the published estimates and P's largest relative
     asymmetry after each IMU tick."""
@@ -133,12 +122,11 @@ def _asymmetry(P) -> float:
 
 @pytest.fixture(scope='module')
 def dp_demo_runs():
-    """dp_demo for 60 s with the filter's updates, the product form and the column form."""
+    """dp_demo for 60 s with the filter's updates and with the product form."""
     out = {}
     mp = pytest.MonkeyPatch()
     for name, (f1, f2) in {'fast': (None, None),
-                           'product': (_product_form_scalar, _product_form),
-                           'column': (_column_form_scalar, _column_form)}.items():
+                           'product': (_product_form_scalar, _product_form)}.items():
         with mp.context() as m:
             if f1 is not None:
                 m.setattr(kalman, 'joseph_update_scalar', f1)
@@ -159,17 +147,13 @@ def test_dp_demo_estimates_equal_the_product_forms(dp_demo_runs):
     assert d.max() < 1e-10
 
 
-def test_P_stays_symmetric_where_the_column_form_loses_it(dp_demo_runs):
-    """P - K (H P) damps P's round-off asymmetry as the Joseph form does; P - K (P H^T)^T,
-    the same for a symmetric P, lets it grow to 1e-2 of P within 60 s (dp_demo's P spans 19
-    orders of magnitude): why the filter uses the former."""
+def test_P_stays_symmetric(dp_demo_runs):
+    """The written-out Joseph form keeps P symmetric to round-off over the run, as the
+    product form does (dp_demo's P spans 19 orders of magnitude)."""
     _, fast = dp_demo_runs['fast']
     _, ref = dp_demo_runs['product']
-    _, column = dp_demo_runs['column']
-    print(f'\nlargest relative asymmetry of P: {fast:.2g} (fast), {ref:.2g} (product form), '
-          f'{column:.2g} (column form)')
+    print(f'\nlargest relative asymmetry of P: {fast:.2g} (filter), {ref:.2g} (product form)')
     assert fast < 1e-13 and ref < 1e-13
-    assert column > 1e-6
 
 
 # ------------------------------------------------------------------ estimate and model
