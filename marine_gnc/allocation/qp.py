@@ -27,6 +27,8 @@ SOLVERS = ('daqp', 'quadprog', 'scipy')
 
 #: What daqp takes as "no bound".
 DAQP_INF = 1e30
+#: the daqp module once imported (solve_daqp: an import statement costs 0.1 us a call)
+_daqp = None
 #: daqp's constraint types (equality rows 5) and zero linear cost per problem size, built
 #: once: the allocation solves problems of a handful of sizes every period
 _daqp_args: dict = {}
@@ -70,30 +72,96 @@ class QP:
         return float(max(0.0, *v))
 
 
-def solve_daqp(qp: QP, tol: float = 1e-10) -> np.ndarray:
+class StackedQP:
+    """A :class:`QP` held as daqp takes it, for the allocation's per-call path.
+
+    The stacked matrix A = [A_eq; A_in] and the stacked bounds bu = [ub; b_eq; b_in] and
+    bl = [lb; b_eq; -DAQP_INF] are the data; the Hessian is the identity (whitened
+    variables, ``h`` its diagonal of ones) unless ``H`` is another one. The fields of
+    :class:`QP` (A_eq, b_eq, A_in, b_in, lb, ub) are views into them, made when read: a
+    period reads none of them in the usual case, and six views and a dataclass cost about
+    as much as the arithmetic that fills the data.
+    """
+
+    __slots__ = ('h', 'H', 'A_stack', 'bu', 'bl', 'nb', 'm_eq', 'unit')
+
+    def __init__(self, h: np.ndarray, H: np.ndarray, A_stack: np.ndarray, bu: np.ndarray,
+                 bl: np.ndarray, nb: int, m_eq: int, unit: bool = True):
+        self.h, self.H, self.A_stack, self.bu, self.bl = h, H, A_stack, bu, bl
+        #: simple bounds (the first nb variables) and equality rows (the first of A)
+        self.nb, self.m_eq = nb, m_eq
+        #: True: H is the identity (daqp then takes the problem as its LDP form)
+        self.unit = unit
+
+    @property
+    def n(self) -> int:
+        """Number of variables."""
+        return self.h.size
+
+    @property
+    def A_eq(self) -> np.ndarray:
+        return self.A_stack[:self.m_eq]
+
+    @property
+    def A_in(self) -> np.ndarray:
+        return self.A_stack[self.m_eq:]
+
+    @property
+    def b_eq(self) -> np.ndarray:
+        return self.bu[self.nb:self.nb + self.m_eq]
+
+    @property
+    def b_in(self) -> np.ndarray:
+        return self.bu[self.nb + self.m_eq:]
+
+    @property
+    def lb(self) -> np.ndarray:
+        return self.bl[:self.nb]
+
+    @property
+    def ub(self) -> np.ndarray:
+        return self.bu[:self.nb]
+
+    violation = QP.violation
+
+
+def solve_daqp(qp: QP | StackedQP, tol: float = 1e-10) -> np.ndarray:
     """Solve with daqp; simple bounds on the first variables, equality rows by ``sense``."""
-    import daqp  # lazy: an optional solver (available() tells)
-    nb = qp.lb.size
-    m_eq, m_in = qp.b_eq.size, qp.b_in.size
-    A = np.vstack((qp.A_eq, qp.A_in)) if qp.A_stack is None else qp.A_stack
-    bu, bl = qp.bu, qp.bl           # daqp reads them, does not write them
-    if bu is None:
-        bu = np.concatenate((qp.ub, qp.b_eq, qp.b_in))
-        bl = np.concatenate((qp.lb, qp.b_eq, np.full(m_in, -DAQP_INF)))
-    args = _daqp_args.get((qp.n, nb, m_eq, m_in))
+    global _daqp
+    daqp = _daqp
+    if daqp is None:
+        import daqp  # lazy: an optional solver (available() tells)
+        _daqp = daqp
+    if type(qp) is StackedQP:
+        A, bu, bl, nb, m_eq = qp.A_stack, qp.bu, qp.bl, qp.nb, qp.m_eq
+        n, m_in = A.shape[1], A.shape[0] - m_eq
+    else:
+        nb, m_eq, m_in, n = qp.lb.size, qp.b_eq.size, qp.b_in.size, qp.n
+        A = np.vstack((qp.A_eq, qp.A_in)) if qp.A_stack is None else qp.A_stack
+        bu, bl = qp.bu, qp.bl           # daqp reads them, does not write them
+        if bu is None:
+            bu = np.concatenate((qp.ub, qp.b_eq, qp.b_in))
+            bl = np.concatenate((qp.lb, qp.b_eq, np.full(m_in, -DAQP_INF)))
+    args = _daqp_args.get((n, nb, m_eq, m_in))
     if args is None:
         if len(_daqp_args) >= 64:
             _daqp_args.clear()
         sense = np.zeros(nb + m_eq + m_in, dtype=np.int32)
         sense[nb:nb + m_eq] = 5
-        args = _daqp_args[qp.n, nb, m_eq, m_in] = (sense, np.zeros(qp.n))
+        args = _daqp_args[n, nb, m_eq, m_in] = (sense, np.zeros(n))
     sense, f = args
-    H = np.diag(qp.h) if qp.H is None else qp.H       # daqp reads H and f, does not write them
     # a copy of sense each call: daqp marks its active set in it (a warm start if reused)
-    x, _, flag, _ = daqp.solve(H, f, A, bu, bl, sense.copy(), primal_tol=tol)
+    if type(qp) is StackedQP and qp.unit:
+        # H = I and f = 0 passed as None: daqp's LDP form (min 0.5 |x|^2) without factoring
+        # the identity, the same floats (its Cholesky factor and inverse are exactly I) at
+        # 1 us less a call
+        x, _, flag, _ = daqp.solve(None, None, A, bu, bl, sense.copy(), primal_tol=tol)
+    else:
+        H = np.diag(qp.h) if qp.H is None else qp.H    # daqp reads H and f, does not write
+        x, _, flag, _ = daqp.solve(H, f, A, bu, bl, sense.copy(), primal_tol=tol)
     if flag not in (1, 2):
         raise QPError(f'daqp exit flag {flag}')
-    return np.asarray(x, dtype=float)
+    return x        # a new float64 array (daqp's own)
 
 
 def solve_quadprog(qp: QP) -> np.ndarray:

@@ -178,6 +178,9 @@ class _Structure:
     A0: np.ndarray | None = None
     bu0: np.ndarray | None = None
     bl0: np.ndarray | None = None
+    # per pattern of rate and slew rows (the row count after each azimuth): A, bu and bl
+    # in one buffer, its constant part, and where the per-call values go (_templates)
+    templates: dict = field(default_factory=dict)
 
 
 class ThrustAllocator:
@@ -306,10 +309,14 @@ class ThrustAllocator:
     def _previous(self, previous) -> tuple[list, list]:
         """Previous thrust/angle per actuator, checked, as lists of floats."""
         try:
-            T = np.asarray(previous.thrust, dtype=float)
-            a = np.asarray(previous.angle, dtype=float)
+            T, a = previous.thrust, previous.angle
         except AttributeError:
             raise ValueError('previous must have per-actuator thrust and angle arrays') from None
+        # (float arrays, as the loop passes them, as they are: asarray costs 0.1 us each)
+        if type(T) is not np.ndarray or T.dtype != np.float64:
+            T = np.asarray(T, dtype=float)
+        if type(a) is not np.ndarray or a.dtype != np.float64:
+            a = np.asarray(a, dtype=float)
         if T.shape != (self.n,) or a.shape != (self.n,):
             raise ValueError(f'previous thrust and angle must have {self.n} entries')
         Tl, al = T.tolist(), a.tolist()
@@ -380,7 +387,13 @@ class ThrustAllocator:
             y = sqrt(h) x with x = [f_healthy / max_thrust, s / tau_scale] and h the diagonal
             of the cost (weights, then slack_weight * dof_weights); the Hessian is I.
         """
-        return self._build(tau, previous, dt, failed)[:3]
+        problem, st, mask = self._build(tau, previous, dt, failed)[:3]
+        # the fields of QP, and copies: the problem is the caller's (the per-call one may
+        # hold views into buffers)
+        A, bu, bl = problem.A_stack.copy(), problem.bu.copy(), problem.bl.copy()
+        nb, me = problem.nb, problem.m_eq
+        return (qpmod.QP(problem.h, A[:me], bu[nb:nb + me], A[me:], bu[nb + me:], bl[:nb],
+                         bu[:nb], A_stack=A, H=problem.H, bu=bu, bl=bl), st, mask)
 
     def _build(self, tau, previous, dt, failed):
         tau = self._tau(tau)
@@ -389,7 +402,11 @@ class ThrustAllocator:
         m = st.cols.size
         prev = None
         lb, ub = [-1.0] * m, [1.0] * m
-        extra: list = []        # rate and slew rows: (jx, jy, cx, cy, rhs), scaled
+        # rate and slew rows, whitened: two entries each, right-hand sides; the row count
+        # after each azimuth (the rows' pattern)
+        coef: list = []
+        rhs: list = []
+        ends = []
         if previous is not None:
             if dt is None or not (math.isfinite(dt) and dt > 0):
                 raise ValueError(f'dt must be a positive number with previous, got {dt}')
@@ -402,45 +419,68 @@ class ThrustAllocator:
                 T, d = min(max(Tl[i], lo), hi), per[i][0]
                 lb[j] = max(-1.0, (T - d) / hi)
                 ub[j] = min(1.0, (T + d) / hi)
-            sector, half = self._sector, 0.5 * self._sector
+            sector, half, w = self._sector, 0.5 * self._sector, st.w
             for i, jx, jy in st.azi:
                 # Radially into the inscribed polygon (angle, and so the sector, kept): its
                 # support in direction a is cos(pi/N) / cos(angle to the nearest facet normal,
                 # the normals at (k + 1/2) sector).
                 lo, hi, hi_c = self._limits[i]
                 T = min(min(max(Tl[i], lo), hi), hi_c / math.cos(abs(al[i] % sector - half)))
-                self._azimuth_rows(T / hi, al[i], per[i], jx, jy, lb, ub, extra)
-        return self._stack(st, tau, lb, ub, extra), st, mask, prev
+                self._azimuth_rows_w(T / hi, al[i], per[i], w[jx], w[jy], jx, jy, lb, ub,
+                                     coef, rhs)
+                ends.append(len(rhs))
+        problem, b_eq = self._stack(st, tau, lb, ub, coef, rhs, tuple(ends))
+        return problem, st, mask, prev, b_eq
 
-    def _stack(self, st: _Structure, tau: np.ndarray, lb: list, ub: list,
-               extra: list) -> qpmod.QP:
-        """The whitened QP, stacked as daqp takes it.
+    def _stack(self, st: _Structure, tau: np.ndarray, lb: list, ub: list, coef: list,
+               rhs: list, ends: tuple) -> tuple[qpmod.StackedQP, list]:
+        """The whitened QP, stacked as daqp takes it, and tau / tau_scale in floats.
 
         Whitened variables y = sqrt(h) x give the solvers an identity Hessian: with h
         spanning 1..1e8 (thrust vs slack), quadprog returned suboptimal points otherwise.
-        [A_eq; A_in] and daqp's stacked bounds are filled in place (the solver takes them as
-        they are, the QP's fields are views into them): the constant rows are copied with
-        zero rows below, each rate/slew row has its two entries divided by sqrt(h), the
-        bounds are multiplied by sqrt(h) and tau divided by tau_scale in floats, as the
-        former array form did (the same floats).
+        [A_eq; A_in] and daqp's stacked bounds are one buffer (:meth:`_template` of the rows'
+        pattern ``ends``): its constant part is copied and the per-call values put in with
+        one indexed assignment (each numpy call costs more than the arithmetic of these 40
+        values): the rate/slew rows' entries ``coef`` (already divided by sqrt(h)) and
+        right-hand sides ``rhs``, the bounds multiplied by sqrt(h) and tau divided by
+        tau_scale in floats, as the former array form did (the same floats).
         """
         w, (s0, s1, s2) = st.w, self._scale
-        m, k0 = len(lb), st.A_top.shape[0]
         t0, t1, t2 = tau.tolist()
         b_eq = [t0 / s0, t1 / s1, t2 / s2]
-        A = st.A0[:k0 + len(extra)].copy()
-        n = m + k0 + len(extra)             # bounds, equalities, inequality rows
-        bu, bl = st.bu0[:n].copy(), st.bl0[:n].copy()
-        bu[:m + 3] = list(map(mul, ub, w)) + b_eq
-        bl[:m + 3] = list(map(mul, lb, w)) + b_eq
-        rhs = []
-        for k, (jx, jy, cx, cy, b) in enumerate(extra, k0):
-            A[k, jx] = cx / w[jx]
-            A[k, jy] = cy / w[jy]
-            rhs.append(b)
-        bu[m + k0:] = rhs
-        return qpmod.QP(st.ones, st.A_eq_w, bu[m:m + 3], A[3:], bu[m + 3:], bl[:m], bu[:m],
-                        A_stack=A, H=st.H, bu=bu, bl=bl)
+        tpl = st.templates.get(ends)
+        if tpl is None:
+            tpl = self._template(st, ends)
+        buf0, idx, K, n = tpl
+        buf = buf0.copy()
+        buf[idx] = list(map(mul, ub, w)) + b_eq + rhs + list(map(mul, lb, w)) + b_eq + coef
+        k = K * len(w)
+        return qpmod.StackedQP(st.ones, st.H, buf[:k].reshape(K, len(w)), buf[k:k + n],
+                               buf[k + n:], len(lb), 3), b_eq
+
+    def _template(self, st: _Structure, ends: tuple) -> tuple:
+        """:meth:`_stack`'s buffer [A.ravel(); bu; bl] for one pattern of rate and slew rows
+        (``ends``: the row count after each azimuth of st.azi, whose columns they use): its
+        constant part (read-only), where the values go in the order _stack lists them (bu's
+        bounds and b_eq, bu's rate/slew rows, bl's bounds and b_eq, the rows' two entries
+        each), the rows of A and the length of bu."""
+        m, ncol, k0 = st.cols.size, st.cols.size + 3, st.A_top.shape[0]
+        ne = ends[-1] if ends else 0
+        K, n = k0 + ne, m + k0 + ne
+        buf0 = np.concatenate((st.A0[:K].ravel(), st.bu0[:n], st.bl0[:n]))
+        buf0.setflags(write=False)
+        b = K * ncol
+        idx = (list(range(b, b + m + 3)) + list(range(b + m + k0, b + n))
+               + list(range(b + n, b + n + m + 3)))
+        start = 0
+        for (_, jx, jy), end in zip(st.azi, ends):
+            for k in range(k0 + start, k0 + end):
+                idx += [k * ncol + jx, k * ncol + jy]
+            start = end
+        if len(st.templates) >= 64:
+            st.templates.clear()
+        tpl = st.templates[ends] = (buf0, np.array(idx, dtype=np.intp), K, n)
+        return tpl
 
     def build_qp_reference(self, tau, previous=None, dt: float | None = None, failed=None):
         """:meth:`build_qp` on arrays, the oracle of its float bookkeeping (issue 23).
@@ -526,6 +566,36 @@ class ThrustAllocator:
             lb[jx], ub[jx] = max(-1.0, fx - e), min(1.0, fx + e)
             lb[jy], ub[jy] = max(-1.0, fy - e), min(1.0, fy + e)
 
+    @staticmethod
+    def _azimuth_rows_w(Tn: float, a_p: float, limits: tuple, wx: float, wy: float, jx: int,
+                        jy: int, lb: list, ub: list, coef: list, rhs: list) -> None:
+        """:meth:`_azimuth_rows` as :meth:`_stack` takes them: each row's entries divided by
+        sqrt(h) of its columns (wx, wy) appended to ``coef``, its right-hand side to ``rhs``
+        (the same floats; the tuples of _azimuth_rows cost more than this arithmetic)."""
+        _, delta, d, cos_delta = limits
+        ca, sa = math.cos(a_p), math.sin(a_p)
+        radial = False
+        if delta < 0.5 * math.pi:
+            lo, hi = a_p - delta, a_p + delta
+            coef += (math.sin(lo) / wx, -math.cos(lo) / wy,         # the lower ray
+                     -math.sin(hi) / wx, math.cos(hi) / wy)         # the upper ray
+            rhs += (0.0, 0.0)
+            radial = Tn - d <= (Tn + d) * cos_delta
+        elif delta < math.pi:
+            coef += (-ca / wx, -sa / wy)
+            rhs.append(0.0)
+        if radial:
+            coef += (ca / wx, sa / wy)
+            rhs.append((Tn + d) * cos_delta)
+            if Tn - d > 0.0:
+                coef += (-ca / wx, -sa / wy)
+                rhs.append(-(Tn - d))
+        else:
+            e = d / math.sqrt(2.0)
+            fx, fy = Tn * ca, Tn * sa
+            lb[jx], ub[jx] = max(-1.0, fx - e), min(1.0, fx + e)
+            lb[jy], ub[jy] = max(-1.0, fy - e), min(1.0, fy + e)
+
     # ----------------------------------------------------------------- methods
     def allocate(self, tau, previous=None, dt: float | None = None,
                  failed=None) -> AllocationResult:
@@ -550,7 +620,7 @@ class ThrustAllocator:
         qp.QPError
             Neither the chosen solver nor the fallback returned a solution.
         """
-        problem, st, mask, prev = self._build(tau, previous, dt, failed)
+        problem, st, mask, prev, (b0, b1, b2) = self._build(tau, previous, dt, failed)
         try:
             x = qpmod.solve(problem, self.solver)
             used = self.solver
@@ -560,15 +630,18 @@ class ThrustAllocator:
                 raise
             x = qpmod.solve(problem, used)
         prev_angle = None if prev is None else prev[1]
-        tau = problem.b_eq * self.tau_scale
-        res = self._result(self._f(x, st), tau, st.failed, mask, prev_angle, 'qp', used)
-        if PHASE2_REL * self._norm(tau.tolist()) < res.residual_norm < PHASE2_ABS:
-            res = self._hard(problem, st, res, x, prev_angle, used)
+        # tau as the QP has it (b_eq tau_scale, elementwise in floats as numpy does)
+        s0, s1, s2 = self._scale
+        tau_f = [b0 * s0, b1 * s1, b2 * s2]
+        tau = np.array(tau_f)
+        res = self._result(self._f(x, st), tau, st.failed, mask, prev_angle, 'qp', used, tau_f)
+        if PHASE2_REL * self._norm(tau_f) < res.residual_norm < PHASE2_ABS:
+            res = self._hard(problem, st, res, x, prev_angle, used, tau_f)
         if prev is not None:
             self._turn_idle(res, tau, st, mask, prev[1], dt)
         return res
 
-    def _hard(self, problem, st, res, x, prev_angle, used) -> AllocationResult:
+    def _hard(self, problem, st, res, x, prev_angle, used, tau_f) -> AllocationResult:
         """Phase 2: B f = tau as a hard constraint; phase 1 kept if that is infeasible.
 
         Nearly met: the penalty leaves a residual of order (multiplier / Q), which grows near
@@ -586,16 +659,14 @@ class ThrustAllocator:
         m = st.cols.size
         # The same bounds and rows without the slack columns: daqp's stacked bounds are the
         # phase-1 ones (the bounds are on the thrust columns in both).
-        hard = qpmod.QP(problem.h[:m], problem.A_eq[:, :m], problem.b_eq,
-                        problem.A_in[:, :m], problem.b_in, problem.lb, problem.ub,
-                        A_stack=problem.A_stack[:, :m], H=st.H_hard, bu=problem.bu,
-                        bl=problem.bl)
+        hard = qpmod.StackedQP(problem.h[:m], st.H_hard, problem.A_stack[:, :m], problem.bu,
+                               problem.bl, m, 3)
         try:
             x2 = qpmod.solve(hard, used)
         except qpmod.QPError:
             return res
         res2 = self._result(self._f(x2, st), res.tau_requested, st.failed, res.failed,
-                            prev_angle, 'qp', used)
+                            prev_angle, 'qp', used, tau_f)
         return res2 if res2.residual_norm < res.residual_norm else res
 
     def _turn_idle(self, res: AllocationResult, tau: np.ndarray, st: _Structure,
@@ -630,7 +701,7 @@ class ThrustAllocator:
             res.thrust[i] = res.shaft_speed[i] = 0.0
             turned = True
         if turned:
-            res.tau_achieved = self.B @ res.f_ext
+            res.tau_achieved = self.B.dot(res.f_ext)
             res.residual = res.tau_achieved - tau
             res.residual_norm = self._norm(res.residual.tolist())
             res.feasible = res.residual_norm <= FEASIBLE_TOL
@@ -682,10 +753,12 @@ class ThrustAllocator:
                             'pinv', '')
 
     def _result(self, f: list, tau: np.ndarray, failed: list, mask: np.ndarray,
-                prev_angle: list | None, method: str, solver: str) -> AllocationResult:
-        """The result of extended thrust f (SI, floats) for ``tau``; ``failed``: the indices
-        of ``mask``. Thrusts, angles and shaft speeds in floats (the same operations as on
-        arrays), made arrays once."""
+                prev_angle: list | None, method: str, solver: str,
+                tau_f: list | None = None) -> AllocationResult:
+        """The result of extended thrust f (SI, floats) for ``tau`` (``tau_f``: its floats
+        when the caller has them); ``failed``: the indices of ``mask``. Thrusts, angles,
+        shaft speeds and the residual in floats (the same operations as on arrays), made
+        arrays once."""
         thrust, angle = self.layout.thrust_angle_floats(f, prev_angle)
         # Solver round-off (~1e-12 relative) must not show as a limit violation (rare: one
         # test of all thrusts first).
@@ -699,12 +772,14 @@ class ThrustAllocator:
         for i in failed:
             thrust[i] = 0.0
         f_ext = np.array(f)
-        achieved = self.B @ f_ext
-        res = achieved - tau
-        rn = self._norm(res.tolist())
+        # B.dot: the product of B @ f (the same BLAS call, the same floats) at 0.4 us less
+        achieved = self.B.dot(f_ext)
+        (a0, a1, a2), (t0, t1, t2) = achieved.tolist(), tau.tolist() if tau_f is None else tau_f
+        r = [a0 - t0, a1 - t1, a2 - t2]
+        rn = self._norm(r)
         return AllocationResult(f_ext=f_ext, thrust=np.array(thrust), angle=np.array(angle),
                                 shaft_speed=np.array(self.layout.shaft_speeds(thrust)),
-                                tau_requested=tau, tau_achieved=achieved, residual=res,
+                                tau_requested=tau, tau_achieved=achieved, residual=np.array(r),
                                 residual_norm=rn, feasible=rn <= FEASIBLE_TOL, failed=mask,
                                 method=method, solver=solver)
 

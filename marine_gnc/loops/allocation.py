@@ -304,8 +304,9 @@ class AllocationLoop(Loop):
         """
         tau = np.asarray(tau, dtype=float)
         # (the node refuses it when converting); a vector in floats: numpy's isfinite and all
-        # on six elements cost more than the test
-        finite = (all(map(math.isfinite, tau.tolist())) if tau.ndim == 1
+        # on six elements cost more than the test (its floats serve the bound test too)
+        floats = tau.tolist() if tau.ndim == 1 else None
+        finite = (all(map(math.isfinite, floats)) if floats is not None
                   else np.isfinite(tau).all())
         if not finite:
             raise self.refuse(CONTROL_TAU, 'non-finite force or torque; nothing published')
@@ -313,10 +314,11 @@ class AllocationLoop(Loop):
         if clock_stamped:
             t = now if t_clock is None else t_clock
         if tau.shape == (6,):
-            fx, fy, _, _, _, mz = tau.tolist()
-            tau = np.array((fx, fy, mz))
+            fx, fy, _, _, _, mz = floats
+            floats = [fx, fy, mz]
+            tau = np.array(floats)
         v = self.values
-        if self._beyond_bound(tau, float(v['tau_bound_multiple'])):
+        if self._beyond_bound(tau, float(v['tau_bound_multiple']), floats):
             raise self.refuse(CONTROL_TAU, 'tau [' + ', '.join(f'{x:.4g}' for x in tau) +
                               '] beyond tau_bound_multiple '
                               f'{float(v["tau_bound_multiple"]):g} x the capability [' +
@@ -328,7 +330,8 @@ class AllocationLoop(Loop):
         if v['dt_from_stamps'] and self.last_stamp is not None:
             dt = min(max(t - self.last_stamp, 0.1 * period), 10.0 * period)
         previous = self.last if v['rate_limits'] else None
-        failed = self.failed()
+        # the allocator copies the mask (and does not keep or write the one passed)
+        failed = self.failed() if any(v['failed_actuators']) else self.health_failed
         error = ''
         try:
             if v['method'] == 'pinv':
@@ -356,12 +359,14 @@ class AllocationLoop(Loop):
         return AllocationOutput(t, self.names, res.thrust, res.angle, res.shaft_speed,
                                 res.tau_achieved, clock_stamped, error, notes)
 
-    def _beyond_bound(self, tau: np.ndarray, multiple: float) -> bool:
-        """Any |tau_i| > multiple x capability_i. For [X, Y, N] in floats, the comparisons of
-        the array form without its numpy calls on three elements."""
+    def _beyond_bound(self, tau: np.ndarray, multiple: float, floats: list | None = None
+                      ) -> bool:
+        """Any |tau_i| > multiple x capability_i. For [X, Y, N] in floats (``floats``: tau's,
+        when the caller has them), the comparisons of the array form without its numpy calls
+        on three elements."""
         if tau.shape != (3,):
             return bool(np.any(np.abs(tau) > multiple * self.capability))
-        (x, y, n), (cx, cy, cn) = tau.tolist(), self._capability
+        (x, y, n), (cx, cy, cn) = tau.tolist() if floats is None else floats, self._capability
         return abs(x) > multiple * cx or abs(y) > multiple * cy or abs(n) > multiple * cn
 
     # ------------------------------------------------------------------ watchdog
