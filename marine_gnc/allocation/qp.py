@@ -29,7 +29,7 @@ SOLVERS = ('daqp', 'quadprog', 'scipy')
 DAQP_INF = 1e30
 #: the daqp module once imported (solve_daqp: an import statement costs 0.1 us a call)
 _daqp = None
-#: daqp's constraint types (equality rows 5) and zero linear cost per problem size, built
+#: daqp's constraint types (equality rows 5) per problem size (:func:`daqp_sense`), built
 #: once: the allocation solves problems of a handful of sizes every period
 _daqp_args: dict = {}
 
@@ -83,15 +83,18 @@ class StackedQP:
     as much as the arithmetic that fills the data.
     """
 
-    __slots__ = ('h', 'H', 'A_stack', 'bu', 'bl', 'nb', 'm_eq', 'unit')
+    __slots__ = ('h', 'H', 'A_stack', 'bu', 'bl', 'nb', 'm_eq', 'unit', 'sense')
 
     def __init__(self, h: np.ndarray, H: np.ndarray, A_stack: np.ndarray, bu: np.ndarray,
-                 bl: np.ndarray, nb: int, m_eq: int, unit: bool = True):
+                 bl: np.ndarray, nb: int, m_eq: int, unit: bool = True,
+                 sense: np.ndarray | None = None):
         self.h, self.H, self.A_stack, self.bu, self.bl = h, H, A_stack, bu, bl
         #: simple bounds (the first nb variables) and equality rows (the first of A)
         self.nb, self.m_eq = nb, m_eq
         #: True: H is the identity (daqp then takes the problem as its LDP form)
         self.unit = unit
+        #: :func:`daqp_sense` of the problem when the caller has it
+        self.sense = sense
 
     @property
     def n(self) -> int:
@@ -125,6 +128,20 @@ class StackedQP:
     violation = QP.violation
 
 
+def daqp_sense(nb: int, m_eq: int, m_in: int) -> np.ndarray:
+    """daqp's constraint types of a problem with ``nb`` simple bounds, then ``m_eq`` equality
+    rows (5) and ``m_in`` inequality rows (0), built once per size (read-only)."""
+    args = _daqp_args.get((nb, m_eq, m_in))
+    if args is None:
+        if len(_daqp_args) >= 64:
+            _daqp_args.clear()
+        args = np.zeros(nb + m_eq + m_in, dtype=np.int32)
+        args[nb:nb + m_eq] = 5
+        args.setflags(write=False)
+        _daqp_args[nb, m_eq, m_in] = args
+    return args
+
+
 def solve_daqp(qp: QP | StackedQP, tol: float = 1e-10) -> np.ndarray:
     """Solve with daqp; simple bounds on the first variables, equality rows by ``sense``."""
     global _daqp
@@ -132,9 +149,16 @@ def solve_daqp(qp: QP | StackedQP, tol: float = 1e-10) -> np.ndarray:
     if daqp is None:
         import daqp  # lazy: an optional solver (available() tells)
         _daqp = daqp
-    if type(qp) is StackedQP:
-        A, bu, bl, nb, m_eq = qp.A_stack, qp.bu, qp.bl, qp.nb, qp.m_eq
-        n, m_in = A.shape[1], A.shape[0] - m_eq
+    # (a copy of sense each call: daqp marks its active set in it, a warm start if reused)
+    if type(qp) is StackedQP and qp.unit:
+        A = qp.A_stack
+        sense = qp.sense
+        if sense is None:
+            sense = daqp_sense(qp.nb, qp.m_eq, A.shape[0] - qp.m_eq)
+        # H = I and f = 0 passed as None: daqp's LDP form (min 0.5 |x|^2) without factoring
+        # the identity, the same floats (its Cholesky factor and inverse are exactly I) at
+        # 1 us less a call
+        x, _, flag, _ = daqp.solve(None, None, A, qp.bu, qp.bl, sense.copy(), primal_tol=tol)
     else:
         nb, m_eq, m_in, n = qp.lb.size, qp.b_eq.size, qp.b_in.size, qp.n
         A = np.vstack((qp.A_eq, qp.A_in)) if qp.A_stack is None else qp.A_stack
@@ -142,23 +166,9 @@ def solve_daqp(qp: QP | StackedQP, tol: float = 1e-10) -> np.ndarray:
         if bu is None:
             bu = np.concatenate((qp.ub, qp.b_eq, qp.b_in))
             bl = np.concatenate((qp.lb, qp.b_eq, np.full(m_in, -DAQP_INF)))
-    args = _daqp_args.get((n, nb, m_eq, m_in))
-    if args is None:
-        if len(_daqp_args) >= 64:
-            _daqp_args.clear()
-        sense = np.zeros(nb + m_eq + m_in, dtype=np.int32)
-        sense[nb:nb + m_eq] = 5
-        args = _daqp_args[n, nb, m_eq, m_in] = (sense, np.zeros(n))
-    sense, f = args
-    # a copy of sense each call: daqp marks its active set in it (a warm start if reused)
-    if type(qp) is StackedQP and qp.unit:
-        # H = I and f = 0 passed as None: daqp's LDP form (min 0.5 |x|^2) without factoring
-        # the identity, the same floats (its Cholesky factor and inverse are exactly I) at
-        # 1 us less a call
-        x, _, flag, _ = daqp.solve(None, None, A, bu, bl, sense.copy(), primal_tol=tol)
-    else:
         H = np.diag(qp.h) if qp.H is None else qp.H    # daqp reads H and f, does not write
-        x, _, flag, _ = daqp.solve(H, f, A, bu, bl, sense.copy(), primal_tol=tol)
+        x, _, flag, _ = daqp.solve(H, np.zeros(n), A, bu, bl, daqp_sense(nb, m_eq, m_in).copy(),
+                                   primal_tol=tol)
     if flag not in (1, 2):
         raise QPError(f'daqp exit flag {flag}')
     return x        # a new float64 array (daqp's own)

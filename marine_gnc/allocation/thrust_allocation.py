@@ -179,7 +179,7 @@ class _Structure:
     bu0: np.ndarray | None = None
     bl0: np.ndarray | None = None
     # per pattern of rate and slew rows (the row count after each azimuth): A, bu and bl
-    # in one buffer, its constant part, and where the per-call values go (_templates)
+    # in one buffer, its constant part, and where the per-call values go (_template)
     templates: dict = field(default_factory=dict)
 
 
@@ -451,19 +451,19 @@ class ThrustAllocator:
         tpl = st.templates.get(ends)
         if tpl is None:
             tpl = self._template(st, ends)
-        buf0, idx, K, n = tpl
+        buf0, idx, K, n, sense = tpl
         buf = buf0.copy()
         buf[idx] = list(map(mul, ub, w)) + b_eq + rhs + list(map(mul, lb, w)) + b_eq + coef
         k = K * len(w)
         return qpmod.StackedQP(st.ones, st.H, buf[:k].reshape(K, len(w)), buf[k:k + n],
-                               buf[k + n:], len(lb), 3), b_eq
+                               buf[k + n:], len(lb), 3, sense=sense), b_eq
 
     def _template(self, st: _Structure, ends: tuple) -> tuple:
         """:meth:`_stack`'s buffer [A.ravel(); bu; bl] for one pattern of rate and slew rows
         (``ends``: the row count after each azimuth of st.azi, whose columns they use): its
         constant part (read-only), where the values go in the order _stack lists them (bu's
         bounds and b_eq, bu's rate/slew rows, bl's bounds and b_eq, the rows' two entries
-        each), the rows of A and the length of bu."""
+        each), the rows of A, the length of bu and daqp's constraint types."""
         m, ncol, k0 = st.cols.size, st.cols.size + 3, st.A_top.shape[0]
         ne = ends[-1] if ends else 0
         K, n = k0 + ne, m + k0 + ne
@@ -479,7 +479,8 @@ class ThrustAllocator:
             start = end
         if len(st.templates) >= 64:
             st.templates.clear()
-        tpl = st.templates[ends] = (buf0, np.array(idx, dtype=np.intp), K, n)
+        tpl = st.templates[ends] = (buf0, np.array(idx, dtype=np.intp), K, n,
+                                    qpmod.daqp_sense(m, 3, K - 3))
         return tpl
 
     def build_qp_reference(self, tau, previous=None, dt: float | None = None, failed=None):
@@ -659,8 +660,9 @@ class ThrustAllocator:
         m = st.cols.size
         # The same bounds and rows without the slack columns: daqp's stacked bounds are the
         # phase-1 ones (the bounds are on the thrust columns in both).
+        # (daqp's constraint types too: the same bounds and rows)
         hard = qpmod.StackedQP(problem.h[:m], st.H_hard, problem.A_stack[:, :m], problem.bu,
-                               problem.bl, m, 3)
+                               problem.bl, m, 3, sense=problem.sense)
         try:
             x2 = qpmod.solve(hard, used)
         except qpmod.QPError:

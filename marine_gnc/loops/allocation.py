@@ -129,17 +129,24 @@ class AllocationOutput:
     @property
     def position(self) -> list[float]:
         """JointState ``position``: the angles (rad)."""
-        return np.asarray(self.angle, dtype=float).tolist()
+        return _floats(self.angle)
 
     @property
     def velocity(self) -> list[float]:
         """JointState ``velocity``: the shaft speeds (rad/s)."""
-        return np.asarray(self.shaft_speed, dtype=float).tolist()
+        return _floats(self.shaft_speed)
 
     @property
     def effort(self) -> list[float]:
         """JointState ``effort``: the thrusts (N)."""
-        return np.asarray(self.thrust, dtype=float).tolist()
+        return _floats(self.thrust)
+
+
+def _floats(a) -> list[float]:
+    """``a`` as a list of floats; a float array (the allocator's) without asarray's 0.1 us."""
+    if type(a) is np.ndarray and a.dtype == np.float64:
+        return a.tolist()
+    return np.asarray(a, dtype=float).tolist()
 
 
 class AllocationLoop(Loop):
