@@ -82,6 +82,12 @@ from marine_gnc.models.thrusters import ThrusterLayout
 # and the phase-2 infeasibility test took AllocationLoop.on_tau from 65 to 47 us per period
 # and allocate from 50 to 38 us per call (medians of 8 interleaved runs, 2 busy cores);
 # daqp.solve itself is about 7 us of a call there, 2.5 us of it inside the solver.
+# Issue 29: one buffer per pattern of rate/slew rows filled by one indexed assignment, daqp
+# given H = I and f = 0 as None (its LDP form, 1 us less a solve) and the residual in floats
+# took a replay of dp_demo's 3000 periods from 44 to 39 us per on_tau and from 36 to 31 us
+# per allocate (min of 6 interleaved runs on 2 loaded cores; the same floats throughout).
+# What is left is about a third each: the Python set-up, daqp.solve (its wrapper's buffer
+# and result handling is 3.5 of its 5.5 us) and the result.
 DEFAULT_SOLVER = 'daqp'
 
 #: Weighted residual (scaled units, 1 = capability) below which tau counts as achieved.
@@ -181,6 +187,9 @@ class _Structure:
     # per pattern of rate and slew rows (the row count after each azimuth): A, bu and bl
     # in one buffer, its constant part, and where the per-call values go (_template)
     templates: dict = field(default_factory=dict)
+    # st.fixed and st.azi with what _build reads of each (limits, sqrt(h) of the columns)
+    fixed_limits: list = field(default_factory=list)
+    azi_limits: list = field(default_factory=list)
 
 
 class ThrustAllocator:
@@ -366,6 +375,9 @@ class ThrustAllocator:
         st.scale = self._col_scale[cols].astype(float).tolist()
         st.azimuths = [(i, 1e-6 * self._limits[i][1]) for i, _, _ in azi]
         st.failed = np.flatnonzero(failed).tolist()
+        st.fixed_limits = [(i, j) + self._limits[i][:2] for i, j in fixed]
+        st.azi_limits = [(i, jx, jy) + self._limits[i] + (st.w[jx], st.w[jy])
+                         for i, jx, jy in azi]
         # at most four rate and slew rows per azimuth (two sector rays, two radial rows)
         room = np.zeros(4 * len(azi))
         st.A0 = np.vstack((st.A_top, np.zeros((room.size, m + 3))))
@@ -411,23 +423,21 @@ class ThrustAllocator:
             if dt is None or not (math.isfinite(dt) and dt > 0):
                 raise ValueError(f'dt must be a positive number with previous, got {dt}')
             Tl, al = prev = self._previous(previous)
-            per = self._dt_limits(dt)
+            per = self._per_dt.get(dt) or self._dt_limits(dt)
             # Each previous thrust projected into the magnitude limits first, in floats: the
             # operations of the array form (clip; mod, cos, minimum for an azimuth).
-            for i, j in st.fixed:
-                lo, hi, _ = self._limits[i]
+            for i, j, lo, hi in st.fixed_limits:
                 T, d = min(max(Tl[i], lo), hi), per[i][0]
                 lb[j] = max(-1.0, (T - d) / hi)
                 ub[j] = min(1.0, (T + d) / hi)
-            sector, half, w = self._sector, 0.5 * self._sector, st.w
-            for i, jx, jy in st.azi:
+            sector, half = self._sector, 0.5 * self._sector
+            for i, jx, jy, lo, hi, hi_c, wx, wy in st.azi_limits:
                 # Radially into the inscribed polygon (angle, and so the sector, kept): its
                 # support in direction a is cos(pi/N) / cos(angle to the nearest facet normal,
                 # the normals at (k + 1/2) sector).
-                lo, hi, hi_c = self._limits[i]
-                T = min(min(max(Tl[i], lo), hi), hi_c / math.cos(abs(al[i] % sector - half)))
-                self._azimuth_rows_w(T / hi, al[i], per[i], w[jx], w[jy], jx, jy, lb, ub,
-                                     coef, rhs)
+                a = al[i]
+                T = min(min(max(Tl[i], lo), hi), hi_c / math.cos(abs(a % sector - half)))
+                self._azimuth_rows_w(T / hi, a, per[i], wx, wy, jx, jy, lb, ub, coef, rhs)
                 ends.append(len(rhs))
         problem, b_eq = self._stack(st, tau, lb, ub, coef, rhs, tuple(ends))
         return problem, st, mask, prev, b_eq
@@ -454,9 +464,10 @@ class ThrustAllocator:
         buf0, idx, K, n, sense = tpl
         buf = buf0.copy()
         buf[idx] = list(map(mul, ub, w)) + b_eq + rhs + list(map(mul, lb, w)) + b_eq + coef
-        k = K * len(w)
-        return qpmod.StackedQP(st.ones, st.H, buf[:k].reshape(K, len(w)), buf[k:k + n],
-                               buf[k + n:], len(lb), 3, sense=sense), b_eq
+        ncol = len(w)
+        k = K * ncol
+        return qpmod.StackedQP(st.ones, st.H, buf[:k].reshape(K, ncol), buf[k:k + n],
+                               buf[k + n:], len(lb), 3, True, sense), b_eq
 
     def _template(self, st: _Structure, ends: tuple) -> tuple:
         """:meth:`_stack`'s buffer [A.ravel(); bu; bl] for one pattern of rate and slew rows
