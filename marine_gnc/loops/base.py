@@ -193,10 +193,24 @@ class StampGuard:
 
     def admit(self, topic: str, t: float, allow_equal: bool = False) -> None:
         """Check and accept stamp ``t``; :class:`Refused` when it is out of order."""
-        reason = self.check(topic, t, allow_equal)
+        reason = self.try_admit(topic, t, allow_equal)
         if reason:
             raise Refused(topic, reason)
-        self.accept(topic, t)
+
+    def try_admit(self, topic: str, t: float, allow_equal: bool = False) -> str | None:
+        """:meth:`check` and, when it passes, :meth:`accept`: the reason to refuse, or None
+        (accepted)."""
+        if self.clock is None and not self.ref and t > 0.0:
+            # without a clock (the in-process runs) every reference is the last stamp: the
+            # checks of check() and accept()'s bookkeeping in one test, a few times a period
+            last = self.last.get(topic)
+            if last is None or t > last or (allow_equal and t == last):
+                self.last[topic] = t
+                return None
+        reason = self.check(topic, t, allow_equal)
+        if reason is None:
+            self.accept(topic, t)
+        return reason
 
     def clear(self) -> None:
         """Forget every stamp (a reset, a clock jump backwards); the clock is kept."""
@@ -431,10 +445,9 @@ class Loop(metaclass=_LoopType):
 
     def admit_stamp(self, topic: str, t: float, allow_equal: bool = False) -> None:
         """Refuse (counted) an out-of-order stamp, else accept it."""
-        reason = self.stamps.check(topic, t, allow_equal)
+        reason = self.stamps.try_admit(topic, t, allow_equal)
         if reason:
             raise self.refuse(topic, reason)
-        self.stamps.accept(topic, t)
 
     def status(self, now: float) -> Status:
         """What ``/diagnostics`` reports at node-clock time ``now``."""

@@ -163,8 +163,13 @@ class IntraProcess(StepExecutor):
     what is queued (:meth:`pending`) and when nothing can still come (:meth:`settled`).
     """
 
-    #: queued deliveries between two chances for the executor's own events
-    FAIR = 8
+    #: queued deliveries between two chances for the executor's own events. A poll of the
+    #: events executor with nothing ready costs 50-90 us (measured, ``spin_once(0)``), most
+    #: of a lockstep period's own work at 100x real time; a period queues about a dozen
+    #: deliveries, and the lockstep wait gives the executor a turn whenever the queue runs
+    #: dry (at least once a period), so this bound only matters for a chain that never ends.
+    #: 8 here made ``make demo`` 10-20 % slower, the same bag to the byte.
+    FAIR = 64
     #: wall seconds without any event after which a closed process is taken as settled
     SETTLE = 0.02
 

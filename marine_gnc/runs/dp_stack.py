@@ -120,9 +120,10 @@ def _odom_view(row):
 
 
 def _odom_row(t: float, eta: np.ndarray, nu: np.ndarray) -> tuple:
-    qx, qy, qz, qw = frames.quat_xyzw(0.0, 0.0, float(eta[2]))
-    return (t, float(eta[0]), float(eta[1]), 0.0, qx, qy, qz, qw, float(nu[0]), float(nu[1]),
-            0.0, 0.0, 0.0, float(nu[2]))
+    n, e, psi = eta.tolist()            # (arrays of 3: one conversion, not six)
+    u, v, r = nu.tolist()
+    qx, qy, qz, qw = frames.quat_xyzw(0.0, 0.0, psi)
+    return (t, n, e, 0.0, qx, qy, qz, qw, u, v, 0.0, 0.0, 0.0, r)
 
 
 class DPStack:

@@ -1,8 +1,8 @@
 """The plant side's hand-optimised paths of issue 29 against the general code they shortcut.
 
 The level heading round trip (``frames.heading_wire`` at roll and pitch +0.0), the list path
-of ``frames.finite`` and the actuator index table must give what the general code gives, to
-the bit: the batch runner equals the ROS run only if they do.
+of ``frames.finite``, the actuator index table and the clock-less stamp check must give what
+the general code gives, to the bit: the batch runner equals the ROS run only if they do.
 """
 
 from __future__ import annotations
@@ -62,3 +62,21 @@ def test_actuator_index_is_the_first_of_its_name():
     assert [lay.index(n) for n in ('a', 'b')] == [0, 1]
     with pytest.raises(KeyError):
         lay.index('c')
+
+
+def test_try_admit_without_a_clock_is_check_then_accept():
+    """The clock-less quick path of StampGuard.try_admit against check() and accept()
+    (random stamps: repeats, equal, zero, negative, NaN, out of order; both allow_equal)."""
+    from marine_gnc.loops.base import StampGuard
+    rng = np.random.default_rng(7)
+    fast, slow = StampGuard(), StampGuard()
+    pool = [0.0, -1.0, math.nan, 1.0, 2.0, 2.0, 3.5]
+    for _ in range(20000):
+        topic = str(rng.integers(3))
+        t = float(rng.choice(pool)) if rng.random() < 0.2 else float(rng.uniform(0.0, 10.0))
+        eq = bool(rng.integers(2))
+        want = slow.check(topic, t, eq)
+        if want is None:
+            slow.accept(topic, t)
+        assert fast.try_admit(topic, t, eq) == want
+        assert fast.last == slow.last and fast.ref == slow.ref
