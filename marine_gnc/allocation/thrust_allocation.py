@@ -88,6 +88,11 @@ from marine_gnc.models.thrusters import ThrusterLayout
 # per allocate (min of 6 interleaved runs on 2 loaded cores; the same floats throughout).
 # What is left is about a third each: the Python set-up, daqp.solve (its wrapper's buffer
 # and result handling is 3.5 of its 5.5 us) and the result.
+# Issue 29, round 2: _turn_idle's magnitude-limited allocation computed only for the thrusts
+# and angles it reads (_free), clamps as conditionals, the result's dataclass made
+# positionally took the replay from 26.6-27.5 to 24.5-25.0 us per allocate (min of 9
+# interleaved runs, 2 loaded cores; the same floats). daqp's Model (a workspace set up
+# once, updated per call) gives the same bits but was 0.5 us slower a solve than solve().
 DEFAULT_SOLVER = 'daqp'
 
 #: Weighted residual (scaled units, 1 = capability) below which tau counts as achieved.
@@ -190,6 +195,7 @@ class _Structure:
     # st.fixed and st.azi with what _build reads of each (limits, sqrt(h) of the columns)
     fixed_limits: list = field(default_factory=list)
     azi_limits: list = field(default_factory=list)
+    all_cols: bool = False      # col_list is every extended column (none failed)
 
 
 class ThrustAllocator:
@@ -372,6 +378,7 @@ class ThrustAllocator:
         st.H_hard = np.diag(st.ones[:m])
         st.thrust_cost = float(h[:m].sum())
         st.w, st.col_list = st.sqrt_h.tolist(), cols.tolist()
+        st.all_cols = st.col_list == list(range(self.n_ext))
         st.scale = self._col_scale[cols].astype(float).tolist()
         st.azimuths = [(i, 1e-6 * self._limits[i][1]) for i, _, _ in azi]
         st.failed = np.flatnonzero(failed).tolist()
@@ -425,18 +432,26 @@ class ThrustAllocator:
             Tl, al = prev = self._previous(previous)
             per = self._per_dt.get(dt) or self._dt_limits(dt)
             # Each previous thrust projected into the magnitude limits first, in floats: the
-            # operations of the array form (clip; mod, cos, minimum for an azimuth).
+            # operations of the array form (clip; mod, cos, minimum for an azimuth). The
+            # min/max calls written as conditionals, which give the same floats (lo <= hi;
+            # NaN and -0.0 too: the value of min(max(x, lo), hi) is x unless x < lo or
+            # x > hi, that of max(-1.0, v) is v unless not v > -1.0) at a tenth of the cost.
             for i, j, lo, hi in st.fixed_limits:
-                T, d = min(max(Tl[i], lo), hi), per[i][0]
-                lb[j] = max(-1.0, (T - d) / hi)
-                ub[j] = min(1.0, (T + d) / hi)
+                T, d = Tl[i], per[i][0]
+                T = lo if T < lo else (hi if T > hi else T)
+                v = (T - d) / hi
+                lb[j] = v if v > -1.0 else -1.0
+                v = (T + d) / hi
+                ub[j] = v if v < 1.0 else 1.0
             sector, half = self._sector, 0.5 * self._sector
             for i, jx, jy, lo, hi, hi_c, wx, wy in st.azi_limits:
                 # Radially into the inscribed polygon (angle, and so the sector, kept): its
                 # support in direction a is cos(pi/N) / cos(angle to the nearest facet normal,
                 # the normals at (k + 1/2) sector).
-                a = al[i]
-                T = min(min(max(Tl[i], lo), hi), hi_c / math.cos(abs(a % sector - half)))
+                a, T = al[i], Tl[i]
+                T = lo if T < lo else (hi if T > hi else T)
+                c = hi_c / math.cos(abs(a % sector - half))
+                T = c if c < T else T               # min(T, c)
                 self._azimuth_rows_w(T / hi, a, per[i], wx, wy, jx, jy, lb, ub, coef, rhs)
                 ends.append(len(rhs))
         problem, b_eq = self._stack(st, tau, lb, ub, coef, rhs, tuple(ends))
@@ -697,31 +712,87 @@ class ThrustAllocator:
         if not idle:
             return
         try:
-            free = self.allocate(tau, failed=mask)
+            free_thrust, free_angle = self._free(tau, st)
         except qpmod.QPError:
             return
-        free_thrust, free_angle = free.thrust.tolist(), free.angle.tolist()
         per = self._dt_limits(dt)
         turned = False
         for i, tiny in idle:
             if free_thrust[i] <= tiny:
                 continue
             step = per[i][1]
-            turn = min(max(ssa(free_angle[i] - a_prev[i]), -step), step)
+            # min(max(x, -step), step) as conditionals (the same float, NaN and -0.0 too)
+            turn = ssa(free_angle[i] - a_prev[i])
+            turn = -step if turn < -step else (step if turn > step else turn)
             res.angle[i] = ssa(a_prev[i] + turn)
-            # Exactly zero, so that thrust, angle and tau_achieved stay consistent.
-            res.f_ext[self._cols_of[i]] = 0.0
+            # Exactly zero, so that thrust, angle and tau_achieved stay consistent (element
+            # by element: an index list costs more than the two assignments).
+            for j in self._cols_of[i]:
+                res.f_ext[j] = 0.0
             res.thrust[i] = res.shaft_speed[i] = 0.0
             turned = True
         if turned:
-            res.tau_achieved = self.B.dot(res.f_ext)
-            res.residual = res.tau_achieved - tau
-            res.residual_norm = self._norm(res.residual.tolist())
+            res.tau_achieved = achieved = self.B.dot(res.f_ext)
+            # tau_achieved - tau in floats (the same differences as the array form)
+            (a0, a1, a2), (t0, t1, t2) = achieved.tolist(), tau.tolist()
+            r = [a0 - t0, a1 - t1, a2 - t2]
+            res.residual = np.array(r)
+            res.residual_norm = self._norm(r)
             res.feasible = res.residual_norm <= FEASIBLE_TOL
+
+    def _free(self, tau: np.ndarray, st: _Structure) -> tuple[list, list]:
+        """Thrusts and angles of ``allocate(tau, failed=mask)`` (magnitude limits only; st:
+        the structure of mask), as lists of floats: the same steps (the solver fallback, the
+        phase-2 test and solve) without what _turn_idle does not read (the result's arrays,
+        shaft speeds, the failed mask's copy and checks of tau, which the caller has made).
+
+        Raises
+        ------
+        qp.QPError
+            As :meth:`allocate`.
+        """
+        m = st.cols.size
+        problem, (b0, b1, b2) = self._stack(st, tau, [-1.0] * m, [1.0] * m, [], [], ())
+        try:
+            x = qpmod.solve(problem, self.solver)
+            used = self.solver
+        except qpmod.QPError:
+            used = 'quadprog' if self.solver != 'quadprog' else 'daqp'
+            if not qpmod.available(used):
+                raise
+            x = qpmod.solve(problem, used)
+        s0, s1, s2 = self._scale
+        tau_f = [b0 * s0, b1 * s1, b2 * s2]
+        thrust, angle, rn = self._point(x, st, tau_f)
+        # _hard's steps: the test of x, the solve, the smaller residual kept
+        if (PHASE2_REL * self._norm(tau_f) < rn < PHASE2_ABS
+                and not float(x @ x) > 2.0 * st.thrust_cost):
+            hard = qpmod.StackedQP(problem.h[:m], st.H_hard, problem.A_stack[:, :m],
+                                   problem.bu, problem.bl, m, 3, sense=problem.sense)
+            try:
+                x2 = qpmod.solve(hard, used)
+            except qpmod.QPError:
+                return thrust, angle
+            thrust2, angle2, rn2 = self._point(x2, st, tau_f)
+            if rn2 < rn:
+                return thrust2, angle2
+        return thrust, angle
+
+    def _point(self, x: np.ndarray, st: _Structure, tau_f: list) -> tuple[list, list, float]:
+        """Thrusts, angles (zero where idle) and residual norm of a QP point x, as
+        :meth:`_result` computes them for it."""
+        f = self._f(x, st)
+        thrust, angle = self._clamped(f, None, 'qp', st.failed)
+        a0, a1, a2 = self.B.dot(np.array(f)).tolist()
+        t0, t1, t2 = tau_f
+        return thrust, angle, self._norm([a0 - t0, a1 - t1, a2 - t2])
 
     def _f(self, x: np.ndarray, st: _Structure) -> list:
         """Extended thrust (SI, all columns) from whitened QP variables, in floats:
         f = x / sqrt(h) * max_thrust on the healthy columns as the array form did."""
+        if st.all_cols:
+            # every column healthy: the list made at once (zip stops at the thrust columns)
+            return [xj / w * scale for xj, w, scale in zip(x.tolist(), st.w, st.scale)]
         f = [0.0] * self.n_ext
         for j, xj, w, scale in zip(st.col_list, x.tolist(), st.w, st.scale):
             f[j] = xj / w * scale
@@ -772,6 +843,24 @@ class ThrustAllocator:
         when the caller has them); ``failed``: the indices of ``mask``. Thrusts, angles,
         shaft speeds and the residual in floats (the same operations as on arrays), made
         arrays once."""
+        thrust, angle = self._clamped(f, prev_angle, method, failed)
+        f_ext = np.array(f)
+        # B.dot: the product of B @ f (the same BLAS call, the same floats) at 0.4 us less
+        achieved = self.B.dot(f_ext)
+        (a0, a1, a2), (t0, t1, t2) = achieved.tolist(), tau.tolist() if tau_f is None else tau_f
+        r = [a0 - t0, a1 - t1, a2 - t2]
+        rn = self._norm(r)
+        # positional, in the order of the fields (keywords cost 0.3 us more a call):
+        # f_ext, thrust, angle, shaft_speed, tau_requested, tau_achieved, residual,
+        # residual_norm, feasible, failed, method, solver
+        return AllocationResult(f_ext, np.array(thrust), np.array(angle),
+                                np.array(self.layout.shaft_speeds(thrust)), tau, achieved,
+                                np.array(r), rn, rn <= FEASIBLE_TOL, mask, method, solver)
+
+    def _clamped(self, f: list, prev_angle: list | None, method: str, failed: list
+                 ) -> tuple[list, list]:
+        """Thrusts and angles of f (scaled into the magnitude limits in place for a QP
+        point), zero thrust for the ``failed`` indices."""
         thrust, angle = self.layout.thrust_angle_floats(f, prev_angle)
         # Solver round-off (~1e-12 relative) must not show as a limit violation (rare: one
         # test of all thrusts first).
@@ -784,17 +873,7 @@ class ThrustAllocator:
                     thrust[i] *= k
         for i in failed:
             thrust[i] = 0.0
-        f_ext = np.array(f)
-        # B.dot: the product of B @ f (the same BLAS call, the same floats) at 0.4 us less
-        achieved = self.B.dot(f_ext)
-        (a0, a1, a2), (t0, t1, t2) = achieved.tolist(), tau.tolist() if tau_f is None else tau_f
-        r = [a0 - t0, a1 - t1, a2 - t2]
-        rn = self._norm(r)
-        return AllocationResult(f_ext=f_ext, thrust=np.array(thrust), angle=np.array(angle),
-                                shaft_speed=np.array(self.layout.shaft_speeds(thrust)),
-                                tau_requested=tau, tau_achieved=achieved, residual=np.array(r),
-                                residual_norm=rn, feasible=rn <= FEASIBLE_TOL, failed=mask,
-                                method=method, solver=solver)
+        return thrust, angle
 
     def weighted_residual(self, residual) -> float:
         """Residual norm in the QP's weighting (see :attr:`AllocationResult.residual_norm`).
