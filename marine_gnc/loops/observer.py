@@ -46,6 +46,8 @@ from marine_gnc.loops.base import HoldOne, Loop, OK, Refused, Status, WARN, Watc
 from marine_gnc.core.names import ACHIEVED_TAU, CONTROL_TAU, GNSS, IMU
 from marine_gnc.core.params import check_values, defaults, ParamSpec, Registry
 
+_F64 = np.dtype(np.float64)
+
 #: fixes buffered ahead of the IMU ticks at most (the oldest is dropped, counted)
 GNSS_BUFFER = 10
 
@@ -344,6 +346,8 @@ class ObserverLoop(Loop):
     def __init__(self, estimator: str, vessel, values: dict):
         super().__init__()
         self.config = REGISTRY[estimator]
+        # the Kalman configuration's published() is the filter's own: called directly
+        self._kalman = self.config is Kalman
         self.name = estimator
         self.word: str = self.config.WORD
         self.vessel = vessel
@@ -457,11 +461,17 @@ class ObserverLoop(Loop):
         """Commanded (``control/tau``) or achieved (``allocation/achieved_tau``) force
         [X, Y, N] stamped ``t``: the estimator input (zero-order hold). Releases a held tick
         whose tau this is."""
-        if topic not in self.taus:
+        taus = self.taus
+        if topic not in taus:
             raise ValueError(f'unknown tau input {topic!r}')
         self.admit_stamp(topic, t, allow_equal=True)
-        self.taus[topic] = (np.array(tau3, dtype=float), t)
-        self.tau_first[topic] = min(self.tau_first[topic], t)
+        # a float64 array (what the stack passes) is copied as np.array(tau3, dtype=float)
+        # would copy it, without the conversion machinery
+        taus[topic] = (tau3.copy() if type(tau3) is np.ndarray and tau3.dtype is _F64
+                       else np.array(tau3, dtype=float), t)
+        first = self.tau_first
+        if t < first[topic]:                            # min(), without the call
+            first[topic] = t
         # no tick held (the usual case: the tau of a tick comes after it ran): nothing to
         # release, so the due check is skipped, not the tick
         if self.hold.item is not None and not self._tau_due():
@@ -505,10 +515,16 @@ class ObserverLoop(Loop):
         """
         self.admit_stamp(IMU, t)
         self.imu_watch.feed(now)
+        hold = self.hold
+        if hold.item is None and not self._tau_due():
+            # the usual tick: nothing held and nothing to wait for, so HoldOne.offer would
+            # only run it (0.5 us a tick less without its call and lists)
+            e = hold.run(t, psi, stamp)
+            return [] if e is None else [e]
         # a tick still held when the next one comes is released: its tau is late
-        late = self.hold.late
-        out = self.hold.offer(self._tau_due, t, psi, stamp)
-        if self.hold.late > late:
+        late = hold.late
+        out = hold.offer(self._tau_due, t, psi, stamp)
+        if hold.late > late:
             self.events['tau_sync_timeouts'] += 1
         return [e for e in out if e is not None]        # _estimates, without the call
 
@@ -527,8 +543,13 @@ class ObserverLoop(Loop):
 
     def _predict_to(self, t: float) -> None:
         """Advance the estimator to stamp t with the held tau (zero if stale)."""
-        if self.t_filter is not None and self._est.initialized and t > self.t_filter:
-            self._est.predict(self.tau_input(t), t - self.t_filter, self.psi_meas)
+        t0 = self.t_filter
+        if t0 is not None and self._est.initialized and t > t0:
+            # tau_input(t), without the call
+            topic = self._tau_topic(t0, t)
+            self._tau_used = topic or 'none (zero)'
+            self._est.predict(np.zeros(3) if topic is None else self.taus[topic][0], t - t0,
+                              self.psi_meas)
         self.t_filter = t
 
     def _tau_order(self) -> tuple:
@@ -559,9 +580,13 @@ class ObserverLoop(Loop):
         """The tau input for a step from t0 to t: the preferred input whose stream is fresh
         at t and began before t0 (a stream's first message is not used at its own stamp, so
         the start of a run does not depend on arrival order)."""
-        timeout, begun = self.values['tau_timeout'], t0 - 1e-9
-        for topic in self._tau_order():
-            if t - self.taus[topic][1] <= timeout and self.tau_first[topic] < begun:
+        values = self.values
+        timeout, begun = values['tau_timeout'], t0 - 1e-9
+        taus, first = self.taus, self.tau_first
+        # _tau_order(), without the call (this runs twice a tick)
+        for topic in _TAU_ORDER['achieved' if values['tau_source'] == 'achieved'
+                                else 'commanded']:
+            if t - taus[topic][1] <= timeout and first[topic] < begun:
                 return topic
         return None
 
@@ -610,7 +635,7 @@ class ObserverLoop(Loop):
         f = self._est
         if not f.initialized:
             return None
-        v = self.config.published(f)
+        v = f.published() if self._kalman else self.config.published(f)
         # one vector, one check on Python floats: the sum is finite when every entry is (NaN
         # and inf propagate, no warning on overflow); only when it is not are the entries
         # checked. 0.4 us against 0.6 us for the entry check alone, 9 us for numpy's per array
@@ -622,8 +647,10 @@ class ObserverLoop(Loop):
             self._est = self.config.build(self.vessel, self.values)
             self._clear()
             return None
-        return Estimate(t, v[3:6], v[9:12], v[6:9], v[0:3], v[12:21].reshape(3, 3),
-                        v[21:30].reshape(3, 3), stamp)
+        # the same views of v as v[3:6], ..., v[12:21].reshape(3, 3), from one reshape to
+        # rows of 3 (0.2 us less than six slices and two reshapes)
+        r = v.reshape(10, 3)
+        return Estimate(t, r[1], r[3], r[2], r[0], r[4:7], r[7:10], stamp)
 
     # ------------------------------------------------------------------ status
     def status(self, now: float) -> Status:
