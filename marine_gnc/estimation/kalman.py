@@ -280,10 +280,11 @@ def joseph_update(x: np.ndarray, P: np.ndarray, y: np.ndarray, c: np.ndarray, S:
     a, b = rows
     (s00, s01), (s10, s11) = S.tolist()
     det = s00 * s11 - s01 * s10
-    K = np.dot(c, np.array(((s11 / det, -s01 / det), (-s10 / det, s00 / det))))     # c S^-1
+    # ndarray.dot: np.dot's product without its dispatch layer (the same bits, 0.2 us less)
+    K = c.dot(np.array(((s11 / det, -s01 / det), (-s10 / det, s00 / det))))     # c S^-1
     r = P[a] + P[b]                                                  # H P
-    P_new = P + np.dot(K, np.dot(S, K.T) - r) - np.dot(c, K.T)
-    return x + np.dot(K, y), P_new
+    P_new = P + K.dot(S.dot(K.T) - r) - c.dot(K.T)
+    return x + K.dot(y), P_new
 
 
 def joseph_update_scalar(x: np.ndarray, P: np.ndarray, y: float, c: np.ndarray, s: float,
@@ -317,7 +318,7 @@ def joseph_update_scalar(x: np.ndarray, P: np.ndarray, y: float, c: np.ndarray, 
     i, j = rows
     k = c / s
     r = P[i] + P[j]                                                  # H P
-    return x + k * y, P + np.dot(np.array((k, -c)).T, np.array((s * k - r, k)))
+    return x + k * y, P + np.array((k, -c)).T.dot(np.array((s * k - r, k)))     # (.dot: above)
 
 
 class DPKalmanFilter(PositionWatch):

@@ -191,7 +191,10 @@ class ThrusterLayout:
         """:meth:`tau` on lists of floats, summed actuator by actuator in Python floats (the
         plant calls it every step: a 3 x n matrix product in numpy costs more)."""
         X = Y = N = 0.0
-        for f, (_, _, on_x, arm) in zip(self._ext(thrust, angle), self._ext_cols):
+        cos, sin = math.cos, math.sin
+        for i, c, on_x, arm in self._ext_cols:
+            # f of _ext, column by column (no list of them)
+            f = thrust[i] if c == 0 else thrust[i] * (cos(angle[i]) if c == 1 else sin(angle[i]))
             if on_x:            # B column (1, 0, -y)
                 X += f
             else:               # (0, 1, x)
