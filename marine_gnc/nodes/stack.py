@@ -168,7 +168,10 @@ class IntraProcess(StepExecutor):
     #: of a lockstep period's own work at 100x real time; a period queues about a dozen
     #: deliveries, and the lockstep wait gives the executor a turn whenever the queue runs
     #: dry (at least once a period), so this bound only matters for a chain that never ends.
-    #: 8 here made ``make demo`` 10-20 % slower, the same bag to the byte.
+    #: 8 here made ``make demo`` 10-20 % slower, the same bag to the byte. A message that a
+    #: routed publisher sent through DDS (a reader outside, another thread) reaches the local
+    #: readers through the executor: each such message earns a turn at once
+    #: (:attr:`via_dds`), or a /clock read outside would hold the nodes' clocks back.
     FAIR = 64
     #: wall seconds without any event after which a closed process is taken as settled
     SETTLE = 0.02
@@ -178,6 +181,7 @@ class IntraProcess(StepExecutor):
         self.queue: deque = deque()
         self.nodes: list = []
         self._since = 0
+        self.via_dds = 0               # routed messages sent through DDS, not yet given a turn
         self._routed: list = []        # (publisher, local readers it counts)
         self.published = 0             # messages queued so far
         self.owner = threading.get_ident()  # the thread that spins (connect() sets it)
@@ -201,11 +205,13 @@ class IntraProcess(StepExecutor):
             callback, msg = self.queue.popleft()
             callback(msg)
             self._since += 1
-            if self._since >= self.FAIR:
+            if self._since >= self.FAIR or self.via_dds:
                 self._since = 0
+                self.via_dds = max(self.via_dds - 1, 0)
                 self.executor.spin_once(timeout_sec=0.0)
             return
         self._since = 0
+        self.via_dds = max(self.via_dds - 1, 0)
         self.executor.spin_once(timeout_sec=timeout_sec)
 
     def pending(self) -> bool:
@@ -309,6 +315,7 @@ class IntraProcess(StepExecutor):
             # outside listens: DDS, which reaches the local subscriptions too
             if get_ident() != owner or count() > n_local:
                 dds_publish(msg)
+                self.via_dds += 1           # the local readers get it from the executor
                 return
             self.published += 1
             if isinstance(msg, bytes):

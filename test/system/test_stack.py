@@ -147,3 +147,33 @@ def test_params_file_section_reaches_its_node(tmp_path):
     assert res.returncode == 2, res.stderr[-2000:]
     err = [ln for ln in res.stderr.splitlines() if 'configuration error' in ln]
     assert len(err) == 1 and 'law' in err[0] and 'nonsense' in err[0], res.stderr[-2000:]
+
+
+@pytest.mark.slow
+def test_stack_keeps_stepping_with_a_clock_reader_outside(domain_id, tmp_path):
+    """A reliable /clock subscriber in another process (a tool, a plot) sends the stack's
+    /clock through DDS, and the stack's own nodes get it from their executor: the stack must
+    still give the executor its turns (issue 29: polling it only every 64 deliveries held
+    the nodes' clocks back and the lockstep loop stood at t = 1 s). Decided on the clock
+    reaching 30 s; the wall-clock bound only ends a failing run."""
+    from rosgraph_msgs.msg import Clock
+    from support.rosutil import Probe
+    from marine_gnc.runs.scenario import load_scenario
+    sc = load_scenario('dp_demo')          # its nodes as the scenario runner starts them
+    params = {n: dict(p, vessel=sc.vessel, use_sim_time=True) for n, p in sc.nodes.items()}
+    params['simulator'] = dict(sc.nodes['simulator'], vessel=sc.vessel, lockstep=sc.lockstep,
+                               real_time_factor=sc.real_time_factor, seed=sc.seed)
+    probe = Probe(domain_id, 'clock_reader')
+    proc = start_stack(list(params), params, tmp_path)
+    try:
+        stamps: list = []
+        probe.node.create_subscription(
+            Clock, '/clock', lambda m: stamps.append(m.clock.sec + m.clock.nanosec * 1e-9), 100)
+        reached = probe.spin_until(lambda: bool(stamps) and stamps[-1] >= 30.0, timeout=120.0)
+        assert proc.poll() is None, proc.log_path.read_text()[-2000:]
+        assert reached, (f'/clock stood at {stamps[-1] if stamps else None} s; '
+                         + proc.log_path.read_text()[-1500:])
+        assert 'future stamp' not in proc.log_path.read_text()
+    finally:
+        probe.close()
+        stop(proc)
