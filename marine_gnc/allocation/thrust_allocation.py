@@ -648,14 +648,7 @@ class ThrustAllocator:
             Neither the chosen solver nor the fallback returned a solution.
         """
         problem, st, mask, prev, (b0, b1, b2) = self._build(tau, previous, dt, failed)
-        try:
-            x = qpmod.solve(problem, self.solver)
-            used = self.solver
-        except qpmod.QPError:
-            used = 'quadprog' if self.solver != 'quadprog' else 'daqp'
-            if not qpmod.available(used):
-                raise
-            x = qpmod.solve(problem, used)
+        x, used = self._solve(problem)
         prev_angle = None if prev is None else prev[1]
         # tau as the QP has it (b_eq tau_scale, elementwise in floats as numpy does)
         s0, s1, s2 = self._scale
@@ -740,6 +733,17 @@ class ThrustAllocator:
             res.residual_norm = self._norm(r)
             res.feasible = res.residual_norm <= FEASIBLE_TOL
 
+    def _solve(self, problem) -> tuple[np.ndarray, str]:
+        """The QP's solution and the solver that gave it: :attr:`solver`, else the other one
+        (quadprog or daqp) when it fails and the other is installed; qp.QPError otherwise."""
+        try:
+            return qpmod.solve(problem, self.solver), self.solver
+        except qpmod.QPError:
+            used = 'quadprog' if self.solver != 'quadprog' else 'daqp'
+            if not qpmod.available(used):
+                raise
+            return qpmod.solve(problem, used), used
+
     def _free(self, tau: np.ndarray, st: _Structure) -> tuple[list, list]:
         """Thrusts and angles of ``allocate(tau, failed=mask)`` (magnitude limits only; st:
         the structure of mask), as lists of floats: the same steps (the solver fallback, the
@@ -753,14 +757,7 @@ class ThrustAllocator:
         """
         m = st.cols.size
         problem, (b0, b1, b2) = self._stack(st, tau, [-1.0] * m, [1.0] * m, [], [], ())
-        try:
-            x = qpmod.solve(problem, self.solver)
-            used = self.solver
-        except qpmod.QPError:
-            used = 'quadprog' if self.solver != 'quadprog' else 'daqp'
-            if not qpmod.available(used):
-                raise
-            x = qpmod.solve(problem, used)
+        x, used = self._solve(problem)
         s0, s1, s2 = self._scale
         tau_f = [b0 * s0, b1 * s1, b2 * s2]
         thrust, angle, rn = self._point(x, st, tau_f)
