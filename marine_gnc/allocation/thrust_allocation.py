@@ -454,12 +454,13 @@ class ThrustAllocator:
                 T = c if c < T else T               # min(T, c)
                 self._azimuth_rows_w(T / hi, a, per[i], wx, wy, jx, jy, lb, ub, coef, rhs)
                 ends.append(len(rhs))
-        problem, b_eq = self._stack(st, tau, lb, ub, coef, rhs, tuple(ends))
-        return problem, st, mask, prev, b_eq
+        problem, tau_f = self._stack(st, tau, lb, ub, coef, rhs, tuple(ends))
+        return problem, st, mask, prev, tau_f
 
     def _stack(self, st: _Structure, tau: np.ndarray, lb: list, ub: list, coef: list,
                rhs: list, ends: tuple) -> tuple[qpmod.StackedQP, list]:
-        """The whitened QP, stacked as daqp takes it, and tau / tau_scale in floats.
+        """The whitened QP, stacked as daqp takes it, and tau as the QP has it (b_eq
+        tau_scale, elementwise in floats as numpy does).
 
         Whitened variables y = sqrt(h) x give the solvers an identity Hessian: with h
         spanning 1..1e8 (thrust vs slack), quadprog returned suboptimal points otherwise.
@@ -481,8 +482,9 @@ class ThrustAllocator:
         buf[idx] = list(map(mul, ub, w)) + b_eq + rhs + list(map(mul, lb, w)) + b_eq + coef
         ncol = len(w)
         k = K * ncol
+        tau_f = [b_eq[0] * s0, b_eq[1] * s1, b_eq[2] * s2]
         return qpmod.StackedQP(st.ones, st.H, buf[:k].reshape(K, ncol), buf[k:k + n],
-                               buf[k + n:], len(lb), 3, True, sense), b_eq
+                               buf[k + n:], len(lb), 3, True, sense), tau_f
 
     def _template(self, st: _Structure, ends: tuple) -> tuple:
         """:meth:`_stack`'s buffer [A.ravel(); bu; bl] for one pattern of rate and slew rows
@@ -647,12 +649,9 @@ class ThrustAllocator:
         qp.QPError
             Neither the chosen solver nor the fallback returned a solution.
         """
-        problem, st, mask, prev, (b0, b1, b2) = self._build(tau, previous, dt, failed)
+        problem, st, mask, prev, tau_f = self._build(tau, previous, dt, failed)
         x, used = self._solve(problem)
         prev_angle = None if prev is None else prev[1]
-        # tau as the QP has it (b_eq tau_scale, elementwise in floats as numpy does)
-        s0, s1, s2 = self._scale
-        tau_f = [b0 * s0, b1 * s1, b2 * s2]
         tau = np.array(tau_f)
         res = self._result(self._f(x, st), tau, st.failed, mask, prev_angle, 'qp', used, tau_f)
         if PHASE2_REL * self._norm(tau_f) < res.residual_norm < PHASE2_ABS:
@@ -674,14 +673,9 @@ class ThrustAllocator:
         the capability with unit weights), far beyond any solver tolerance: the solve could
         only end in QPError, and phase 1 is kept as it would be then.
         """
-        if float(x @ x) > 2.0 * st.thrust_cost:
+        hard = self._phase2(problem, st, x)
+        if hard is None:
             return res
-        m = st.cols.size
-        # The same bounds and rows without the slack columns: daqp's stacked bounds are the
-        # phase-1 ones (the bounds are on the thrust columns in both).
-        # (daqp's constraint types too: the same bounds and rows)
-        hard = qpmod.StackedQP(problem.h[:m], st.H_hard, problem.A_stack[:, :m], problem.bu,
-                               problem.bl, m, 3, sense=problem.sense)
         try:
             x2 = qpmod.solve(hard, used)
         except qpmod.QPError:
@@ -689,6 +683,19 @@ class ThrustAllocator:
         res2 = self._result(self._f(x2, st), res.tau_requested, st.failed, res.failed,
                             prev_angle, 'qp', used, tau_f)
         return res2 if res2.residual_norm < res.residual_norm else res
+
+    @staticmethod
+    def _phase2(problem: qpmod.StackedQP, st: _Structure, x: np.ndarray
+                ) -> qpmod.StackedQP | None:
+        """Phase 2's QP (see :meth:`_hard`): the phase-1 bounds and rows without the slack
+        columns (daqp's stacked bounds and constraint types are the phase-1 ones: the bounds
+        are on the thrust columns in both); None when the phase-1 optimum x proves it
+        infeasible."""
+        if float(x @ x) > 2.0 * st.thrust_cost:
+            return None
+        m = st.cols.size
+        return qpmod.StackedQP(problem.h[:m], st.H_hard, problem.A_stack[:, :m], problem.bu,
+                               problem.bl, m, 3, sense=problem.sense)
 
     def _turn_idle(self, res: AllocationResult, tau: np.ndarray, st: _Structure,
                    mask: np.ndarray, a_prev: list, dt: float) -> None:
@@ -725,12 +732,8 @@ class ThrustAllocator:
             res.thrust[i] = res.shaft_speed[i] = 0.0
             turned = True
         if turned:
-            res.tau_achieved = achieved = self.B.dot(res.f_ext)
-            # tau_achieved - tau in floats (the same differences as the array form)
-            (a0, a1, a2), (t0, t1, t2) = achieved.tolist(), tau.tolist()
-            r = [a0 - t0, a1 - t1, a2 - t2]
+            res.tau_achieved, r, res.residual_norm = self._residual(res.f_ext, tau.tolist())
             res.residual = np.array(r)
-            res.residual_norm = self._norm(r)
             res.feasible = res.residual_norm <= FEASIBLE_TOL
 
     def _solve(self, problem) -> tuple[np.ndarray, str]:
@@ -756,16 +759,13 @@ class ThrustAllocator:
             As :meth:`allocate`.
         """
         m = st.cols.size
-        problem, (b0, b1, b2) = self._stack(st, tau, [-1.0] * m, [1.0] * m, [], [], ())
+        problem, tau_f = self._stack(st, tau, [-1.0] * m, [1.0] * m, [], [], ())
         x, used = self._solve(problem)
-        s0, s1, s2 = self._scale
-        tau_f = [b0 * s0, b1 * s1, b2 * s2]
         thrust, angle, rn = self._point(x, st, tau_f)
         # _hard's steps: the test of x, the solve, the smaller residual kept
-        if (PHASE2_REL * self._norm(tau_f) < rn < PHASE2_ABS
-                and not float(x @ x) > 2.0 * st.thrust_cost):
-            hard = qpmod.StackedQP(problem.h[:m], st.H_hard, problem.A_stack[:, :m],
-                                   problem.bu, problem.bl, m, 3, sense=problem.sense)
+        hard = (self._phase2(problem, st, x)
+                if PHASE2_REL * self._norm(tau_f) < rn < PHASE2_ABS else None)
+        if hard is not None:
             try:
                 x2 = qpmod.solve(hard, used)
             except qpmod.QPError:
@@ -780,9 +780,16 @@ class ThrustAllocator:
         :meth:`_result` computes them for it."""
         f = self._f(x, st)
         thrust, angle = self._clamped(f, None, 'qp', st.failed)
-        a0, a1, a2 = self.B.dot(np.array(f)).tolist()
-        t0, t1, t2 = tau_f
-        return thrust, angle, self._norm([a0 - t0, a1 - t1, a2 - t2])
+        return thrust, angle, self._residual(np.array(f), tau_f)[2]
+
+    def _residual(self, f_ext: np.ndarray, tau_f: list) -> tuple[np.ndarray, list, float]:
+        """tau_achieved = B f_ext, the residual tau_achieved - tau in floats (the same
+        differences as the array form) and its :meth:`weighted_residual`."""
+        # B.dot: the product of B @ f (the same BLAS call, the same floats) at 0.4 us less
+        achieved = self.B.dot(f_ext)
+        (a0, a1, a2), (t0, t1, t2) = achieved.tolist(), tau_f
+        r = [a0 - t0, a1 - t1, a2 - t2]
+        return achieved, r, self._norm(r)
 
     def _f(self, x: np.ndarray, st: _Structure) -> list:
         """Extended thrust (SI, all columns) from whitened QP variables, in floats:
@@ -842,11 +849,7 @@ class ThrustAllocator:
         arrays once."""
         thrust, angle = self._clamped(f, prev_angle, method, failed)
         f_ext = np.array(f)
-        # B.dot: the product of B @ f (the same BLAS call, the same floats) at 0.4 us less
-        achieved = self.B.dot(f_ext)
-        (a0, a1, a2), (t0, t1, t2) = achieved.tolist(), tau.tolist() if tau_f is None else tau_f
-        r = [a0 - t0, a1 - t1, a2 - t2]
-        rn = self._norm(r)
+        achieved, r, rn = self._residual(f_ext, tau.tolist() if tau_f is None else tau_f)
         # positional, in the order of the fields (keywords cost 0.3 us more a call):
         # f_ext, thrust, angle, shaft_speed, tau_requested, tau_achieved, residual,
         # residual_norm, feasible, failed, method, solver

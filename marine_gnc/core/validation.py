@@ -53,6 +53,8 @@ def as_number(name: str, value, verb: str) -> float:
 
 def finite_scalar(name: str, value) -> float:
     """``value`` as a finite float (a bool is refused), else ValueError."""
+    if type(value) is float and math.isfinite(value):
+        return value            # what the loops pass, every step: no conversion to make
     v = as_number(name, value, ': expected')
     if not math.isfinite(v):
         raise ValueError(f'{name}: must be finite, got {v}')

@@ -219,25 +219,6 @@ def design_model(M, D, antenna) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return M, D, ant
 
 
-_F64 = np.dtype(np.float64)
-
-
-def _lever_arm_quick(p, psi, antenna: np.ndarray) -> np.ndarray | None:
-    """:func:`marine_gnc.core.kinematics.remove_lever_arm` for what the loops pass, a
-    float64 2-vector with a finite sum and a finite float heading, on Python floats (the
-    same operations, so the same bits: 1.4 us against 3.5 us, timeit); None for anything
-    else, which then takes the full checks and their refusals."""
-    if type(p) is not np.ndarray or p.dtype is not _F64 or p.shape != (2,) \
-            or type(psi) is not float or not math.isfinite(psi):
-        return None
-    n, e = p.tolist()
-    if not math.isfinite(n + e):
-        return None
-    c, s = math.cos(psi), math.sin(psi)
-    a0, a1 = antenna.tolist()
-    return np.array((n - (c * a0 - s * a1), e - (s * a0 + c * a1)))
-
-
 @dataclass
 class MeasurementCounters:
     """Measurement book-keeping both DP observers keep (each adds its last test values)."""
@@ -285,14 +266,10 @@ class PositionWatch:
         advanced by dt. None when there is nothing to integrate (dt = 0, or not yet
         initialized), else (tau, dt, psi_meas)."""
         tau = finite_array('tau', tau, (3,))
-        # a finite Python float (what the loops pass) is taken as it is, as finite_scalar
-        # would return it: two calls fewer a value
-        if not (type(dt) is float and math.isfinite(dt)):
-            dt = finite_scalar('dt', dt)
+        dt = finite_scalar('dt', dt)
         if dt < 0:
             raise ValueError(f'dt: must be >= 0, got {dt}')
-        if psi_meas is not None and not (type(psi_meas) is float
-                                         and math.isfinite(psi_meas)):
+        if psi_meas is not None:
             psi_meas = finite_scalar('psi_meas', psi_meas)
         if dt == 0.0:
             return None
@@ -304,9 +281,7 @@ class PositionWatch:
     def _position_fix(self, p_ant_ned, psi_meas) -> tuple[np.ndarray, float, bool]:
         """(z, psi_meas, first): the antenna fix with the lever arm removed and the heading
         as a float; ``first`` when the fix initialized the observer (counted accepted)."""
-        z = _lever_arm_quick(p_ant_ned, psi_meas, self.r_ant)
-        if z is None:
-            z = remove_lever_arm(p_ant_ned, psi_meas, self.r_ant)
+        z = remove_lever_arm(p_ant_ned, psi_meas, self.r_ant)
         psi_meas = float(psi_meas)
         if not self.initialized:
             self.initialize([z[0], z[1], psi_meas])

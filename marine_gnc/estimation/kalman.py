@@ -76,8 +76,6 @@ from marine_gnc.estimation.common import (cached, MeasurementCounters, PositionW
 from marine_gnc.core.kinematics import ssa
 from marine_gnc.core.validation import finite_array, finite_scalar, vec3
 
-_F64 = np.dtype(np.float64)
-
 #: Index slices of the state vector.
 XI1 = slice(0, 3)
 XI2 = slice(3, 6)     # eta_w
@@ -297,23 +295,9 @@ def joseph_update_scalar(x: np.ndarray, P: np.ndarray, y: float, c: np.ndarray, 
     :func:`joseph_update`): 4.1 us against 11.8 us for 15 states (timeit, best of 7
     interleaved rounds, gate excluded).
 
-    Parameters
-    ----------
-    x, P : numpy.ndarray
-        State (n) and covariance (n x n).
-    y : float
-        Innovation z - H x, wrapped where the measurement is an angle.
-    c : numpy.ndarray
-        P H^T (n).
-    s : float
-        H P H^T + R.
-    rows : (int, int)
-        i and j.
-
-    Returns
-    -------
-    (x+, P+) : numpy.ndarray
-        New arrays; x and P are not changed.
+    The arguments and result are :func:`joseph_update`'s, for one row: the innovation ``y``
+    (wrapped where the measurement is an angle) and ``s`` = H P H^T + R floats, ``c`` =
+    P H^T a vector, ``rows`` the indices (i, j).
     """
     i, j = rows
     k = c / s
@@ -501,38 +485,21 @@ class DPKalmanFilter(PositionWatch):
         ValueError
             On non-finite or wrong-size input; the state is then unchanged.
         """
-        if self._isotropic and self.initialized and type(tau) is np.ndarray \
-                and tau.dtype is _F64 and tau.shape == (3,) and type(dt) is float \
-                and 0.0 < dt < math.inf and type(psi_meas) is float \
-                and math.isfinite(psi_meas + sum(tau.tolist())):
-            # what the loops pass (a float64 3-vector, a positive float step and a float
-            # heading, all finite): _step_inputs would return them as they are, and
-            # discretize's cached path is taken without its two calls (1.0 us a call less)
-            self.time += dt
-            psi = psi_meas
-            key = round(dt * 1e9)
-            last = self._last_step
-            basis = last[1] if key == last[0] else self._discrete(dt)
-            c, s = math.cos(psi), math.sin(psi)
-            out = np.array((1.0, c, s, c * c, s * s, c * s)).dot(basis).reshape(33, NX)
-            Phi, Qd, Gam = out[:NX], out[NX:2 * NX], out[2 * NX:].reshape(NX, 3)
-        else:
-            step = self._step_inputs(tau, dt, psi_meas)
-            if step is None:
-                return
-            tau, dt, psi_meas = step
-            psi = psi_meas if psi_meas is not None else self.kf.x[8] + self.kf.x[5]
-            Phi, Gam, Qd = self.discretize(dt, psi)
+        step = self._step_inputs(tau, dt, psi_meas)
+        if step is None:
+            return
+        tau, dt, psi_meas = step
+        psi = psi_meas if psi_meas is not None else self.kf.x[8] + self.kf.x[5]
+        Phi, Gam, Qd = self.discretize(dt, psi)
         # filterpy's KalmanFilter.predict(u, B, F, Q) written out: the same products, without
         # its prior copies, alpha^2 scaling and @ dispatch: 3.7 us against 5.1 us a call
         # (timeit, best of 7 interleaved rounds, 15 states, 3 inputs); the ndarray.dot
         # method is np.dot's own product without its __array_function__ dispatch (the
         # same bits, 0.2 us a product less)
         kf = self.kf
-        kf.x = x = Phi.dot(kf.x) + Gam.dot(tau)
+        kf.x = Phi.dot(kf.x) + Gam.dot(tau)
         kf.P = Phi.dot(kf.P).dot(Phi.T) + Qd
-        if not -math.pi <= x.item(8) < math.pi:        # _wrap_heading, without the call
-            x[8] = ssa(x[8])
+        self._wrap_heading()
         self.position_age += dt
 
     def _passes(self, kind: str, nis: float, dim: int) -> bool:
@@ -619,8 +586,7 @@ class DPKalmanFilter(PositionWatch):
         Returns False (and counts nothing) before the filter is initialized, False when gated
         out, True when accepted.
         """
-        if not (type(psi) is float and math.isfinite(psi)):     # else finite_scalar's psi
-            psi = finite_scalar('psi', psi)
+        psi = finite_scalar('psi', psi)
         if not self.initialized:
             return False
         kf = self.kf
@@ -629,20 +595,10 @@ class DPKalmanFilter(PositionWatch):
         y = ssa(psi - (x.item(i) + x.item(j)))      # z - H x, wrapped
         c = P[:, i] + P[:, j]                       # P H^T
         s = c.item(i) + c.item(j) + self._R_hdg     # H P H^T + R
-        # _passes('heading', nis, 1) written out: the heading gate runs every IMU tick
-        nis = y * y / s
-        counts = self.counters
-        counts.last_heading_nis = nis
-        if not nis <= self._gate[1]:
-            counts.heading_rejected += 1
-            counts._consecutive['heading'] += 1
+        if not self._passes('heading', y * y / s, 1):
             return self._rejected('heading', np.array([psi]))
-        counts._consecutive['heading'] = 0
-        counts.heading_accepted += 1
-        x, kf.P = joseph_update_scalar(x, P, y, c, s, HEADING_ROWS)
-        kf.x = x
-        if not -math.pi <= x.item(8) < math.pi:        # _wrap_heading, without the call
-            x[8] = ssa(x[8])
+        kf.x, kf.P = joseph_update_scalar(x, P, y, c, s, HEADING_ROWS)
+        self._wrap_heading()
         return True
 
     # -------------------------------------------------------------- estimates

@@ -49,13 +49,7 @@ class FrozenSignal:
         """Feed a sample at time ``t``; return True while the signal is frozen."""
         if self.after == 0.0:
             return False
-        last = self.value
-        if last is not None:
-            # _changed(value) written out: the observer checks its heading every IMU tick
-            d = value - last
-            if self.angle:
-                d = (d + math.pi) % (2.0 * math.pi) - math.pi
-        if last is None or abs(d) > self.tol:
+        if self.value is None or self._changed(value):
             if self.frozen:
                 self.frozen = False
             self.value, self.since = float(value), float(t)

@@ -576,20 +576,16 @@ class DPControlLoop(Loop):
             self._govern(eta)
         if not self.enabled:
             return None
-        law = self.law
         # a velocity law's command (may switch it to position hold, restarting the reference)
-        command = self._velocity_step(eta, nu, dt) if _is_velocity_law(law) else None
-        eta_d, eta_d_dot, eta_d_ddot = self.ref.update(None, dt)
+        command = self._velocity_step(eta, nu, dt) if _is_velocity_law(self.law) else {}
+        eta_d, eta_d_dot, eta_d_ddot = self.ref.update(dt=dt)
         # wopc needs no environmental estimate: a bias feedforward would cancel the weather
         # force that turns the bow (requires_bias False)
-        bias = self.bias if (getattr(law, 'requires_bias', True)
-                             and self.bias_usable(t)) else None
+        bias = self.bias if (self.bias_usable(t)
+                             and getattr(self.law, 'requires_bias', True)) else None
         try:
-            if command:
-                tau = law.update(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias=bias,
-                                 **command)
-            else:       # positional: the common case without a keyword dict to build
-                tau = law.update(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias)
+            tau = self.law.update(eta, nu, eta_d, eta_d_dot, eta_d_ddot, dt, bias=bias,
+                                  **command)
         except ValueError as exc:
             self.last_error = str(exc)
             self.refused[STATE] += 1

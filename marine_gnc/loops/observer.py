@@ -46,13 +46,8 @@ from marine_gnc.loops.base import HoldOne, Loop, OK, Refused, Status, WARN, Watc
 from marine_gnc.core.names import ACHIEVED_TAU, CONTROL_TAU, GNSS, IMU
 from marine_gnc.core.params import check_values, defaults, ParamSpec, Registry
 
-_F64 = np.dtype(np.float64)
-
 #: fixes buffered ahead of the IMU ticks at most (the oldest is dropped, counted)
 GNSS_BUFFER = 10
-
-#: the tau inputs in order of preference per ``tau_source``
-_TAU_ORDER = {'achieved': (ACHIEVED_TAU, CONTROL_TAU), 'commanded': (CONTROL_TAU,)}
 
 #: the estimator configurations by name
 REGISTRY = Registry('observer')
@@ -346,8 +341,6 @@ class ObserverLoop(Loop):
     def __init__(self, estimator: str, vessel, values: dict):
         super().__init__()
         self.config = REGISTRY[estimator]
-        # the Kalman configuration's published() is the filter's own: called directly
-        self._kalman = self.config is Kalman
         self.name = estimator
         self.word: str = self.config.WORD
         self.vessel = vessel
@@ -461,17 +454,11 @@ class ObserverLoop(Loop):
         """Commanded (``control/tau``) or achieved (``allocation/achieved_tau``) force
         [X, Y, N] stamped ``t``: the estimator input (zero-order hold). Releases a held tick
         whose tau this is."""
-        taus = self.taus
-        if topic not in taus:
+        if topic not in self.taus:
             raise ValueError(f'unknown tau input {topic!r}')
         self.admit_stamp(topic, t, allow_equal=True)
-        # a float64 array (what the stack passes) is copied as np.array(tau3, dtype=float)
-        # would copy it, without the conversion machinery
-        taus[topic] = (tau3.copy() if type(tau3) is np.ndarray and tau3.dtype is _F64
-                       else np.array(tau3, dtype=float), t)
-        first = self.tau_first
-        if t < first[topic]:                            # min(), without the call
-            first[topic] = t
+        self.taus[topic] = (np.array(tau3, dtype=float), t)
+        self.tau_first[topic] = min(self.tau_first[topic], t)
         # no tick held (the usual case: the tau of a tick comes after it ran): nothing to
         # release, so the due check is skipped, not the tick
         if self.hold.item is not None and not self._tau_due():
@@ -515,18 +502,12 @@ class ObserverLoop(Loop):
         """
         self.admit_stamp(IMU, t)
         self.imu_watch.feed(now)
-        hold = self.hold
-        if hold.item is None and not self._tau_due():
-            # the usual tick: nothing held and nothing to wait for, so HoldOne.offer would
-            # only run it (0.5 us a tick less without its call and lists)
-            e = hold.run(t, psi, stamp)
-            return [] if e is None else [e]
         # a tick still held when the next one comes is released: its tau is late
-        late = hold.late
-        out = hold.offer(self._tau_due, t, psi, stamp)
-        if hold.late > late:
+        late = self.hold.late
+        out = self.hold.offer(self._tau_due, t, psi, stamp)
+        if self.hold.late > late:
             self.events['tau_sync_timeouts'] += 1
-        return [e for e in out if e is not None]        # _estimates, without the call
+        return self._estimates(out)
 
     @staticmethod
     def _estimates(out: list) -> list[Estimate]:
@@ -543,18 +524,13 @@ class ObserverLoop(Loop):
 
     def _predict_to(self, t: float) -> None:
         """Advance the estimator to stamp t with the held tau (zero if stale)."""
-        t0 = self.t_filter
-        if t0 is not None and self._est.initialized and t > t0:
-            # tau_input(t), without the call
-            topic = self._tau_topic(t0, t)
-            self._tau_used = topic or 'none (zero)'
-            self._est.predict(np.zeros(3) if topic is None else self.taus[topic][0], t - t0,
-                              self.psi_meas)
+        if self.t_filter is not None and self._est.initialized and t > self.t_filter:
+            self._est.predict(self.tau_input(t), t - self.t_filter, self.psi_meas)
         self.t_filter = t
 
     def _tau_order(self) -> tuple:
-        return _TAU_ORDER['achieved' if self.values['tau_source'] == 'achieved'
-                          else 'commanded']
+        return ((ACHIEVED_TAU, CONTROL_TAU) if self.values['tau_source'] == 'achieved'
+                else (CONTROL_TAU,))
 
     def tau_input(self, t: float) -> np.ndarray:
         """The tau to hold over a step ending at t (see ``tau_source``); zero if none.
@@ -580,13 +556,9 @@ class ObserverLoop(Loop):
         """The tau input for a step from t0 to t: the preferred input whose stream is fresh
         at t and began before t0 (a stream's first message is not used at its own stamp, so
         the start of a run does not depend on arrival order)."""
-        values = self.values
-        timeout, begun = values['tau_timeout'], t0 - 1e-9
-        taus, first = self.taus, self.tau_first
-        # _tau_order(), without the call (this runs twice a tick)
-        for topic in _TAU_ORDER['achieved' if values['tau_source'] == 'achieved'
-                                else 'commanded']:
-            if t - taus[topic][1] <= timeout and first[topic] < begun:
+        timeout = self.values['tau_timeout']
+        for topic in self._tau_order():
+            if t - self.taus[topic][1] <= timeout and self.tau_first[topic] < t0 - 1e-9:
                 return topic
         return None
 
@@ -635,7 +607,7 @@ class ObserverLoop(Loop):
         f = self._est
         if not f.initialized:
             return None
-        v = f.published() if self._kalman else self.config.published(f)
+        v = self.config.published(f)
         # one vector, one check on Python floats: the sum is finite when every entry is (NaN
         # and inf propagate, no warning on overflow); only when it is not are the entries
         # checked. 0.4 us against 0.6 us for the entry check alone, 9 us for numpy's per array

@@ -22,11 +22,10 @@ import math
 import numpy as np
 import pytest
 
-from marine_gnc.estimation.common import _lever_arm_quick
 import marine_gnc.estimation.kalman as kalman
 from marine_gnc.estimation.kalman import (DPKalmanFilter, HEADING_ROWS, joseph_update,
                                           joseph_update_scalar, POSITION_ROWS)
-from marine_gnc.core.kinematics import remove_lever_arm, ssa
+from marine_gnc.core.kinematics import _lever_arm_quick, _remove_lever_arm_checked, ssa
 from marine_gnc.loops.observer import ObserverLoop
 from marine_gnc.models.vessel import load_vessel
 
@@ -212,16 +211,16 @@ def test_estimate_check_keeps_the_entry_checks_outcome(value, restarted):
 
 
 def test_lever_arm_quick_path_is_remove_lever_arm_bit_for_bit():
-    """The observers' quick lever-arm removal gives remove_lever_arm's bits for float64
-    2-vectors and float headings, and leaves everything else (other types, sizes, NaN, an
-    overflowing sum) to it, with its refusals."""
+    """remove_lever_arm's quick path gives its checked path's bits for float64 2-vectors and
+    float headings, and leaves everything else (other types, sizes, NaN, an overflowing
+    sum) to it, with its refusals."""
     rng = np.random.default_rng(7)
     for _ in range(N_CASES):
         p = rng.normal(0.0, 10 ** rng.uniform(-1.0, 6.0), 2)
         psi = float(rng.uniform(-10.0, 10.0))
         ant = rng.normal(0.0, 30.0, 2)
         got = _lever_arm_quick(p, psi, ant)
-        assert got.tobytes() == remove_lever_arm(p, psi, ant).tobytes()
+        assert got.tobytes() == _remove_lever_arm_checked(p, psi, ant).tobytes()
     ant = np.array([10.0, -2.0])
     for p, psi in (([1.0, 2.0], 0.1), (np.zeros(3), 0.1), (np.zeros(2, np.float32), 0.1),
                    (np.array([np.nan, 0.0]), 0.1), (np.array([1e308, 1e308]), 0.1),

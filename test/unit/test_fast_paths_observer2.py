@@ -1,15 +1,20 @@
-"""The Kalman observer's per-tick fast paths of issue 29 round 2 against their references.
+"""The Kalman observer's per-tick paths (issue 29, round 2) against written-out references.
+
+Round 2 had shortcuts here (predict without ``_step_inputs`` and ``discretize``'s calls, the
+heading gate and ``FrozenSignal._changed`` written out, a tick past ``HoldOne.offer``); the
+review put the calls back, with the quick paths where they belong (``finite_scalar``,
+``remove_lever_arm``). The tests stay and hold the code to the same references:
 
 - :meth:`DPKalmanFilter.predict` with the loop's inputs (a float64 3-vector, float step and
-  heading) skips ``_step_inputs`` and ``discretize``'s calls: bit for bit the general path
-  (the same inputs as a list and numpy scalars) and the written-out reference (discretize,
-  the products, the heading wrap); bad inputs still take the checks and their errors.
-- :meth:`DPKalmanFilter.update_heading` with ``_passes`` written out: the same state and
-  counters as the reference with ``_passes``, accepted, rejected and reset.
-- :class:`FrozenSignal.check` with ``_changed`` written out: the same answers.
+  heading): bit for bit the same inputs as a list and numpy scalars and the written-out
+  reference (discretize, the products, the heading wrap); bad inputs take the checks and
+  their errors.
+- :meth:`DPKalmanFilter.update_heading`: the same state and counters as the reference with
+  ``_passes``, accepted, rejected and reset.
+- :class:`FrozenSignal.check`: the same answers as ``_changed``.
 - The observer loop: the estimate's views are the slices of ``published``; ``on_tau`` keeps
-  its own copy of tau; a whole run with the tick's shortcut gives the estimates of
-  ``HoldOne.offer``'s path, bit for bit.
+  its own copy of tau; a whole run gives the estimates of ``HoldOne.offer``'s path, bit for
+  bit.
 """
 
 from __future__ import annotations
