@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -33,10 +34,19 @@ class Current:
         self._dv = GaussMarkov(speed_std, time_constant)
         self._dbeta = GaussMarkov(direction_std, time_constant)
 
+    #: standard normal draws a step takes (speed, direction)
+    DRAWS = 2
+
     def step(self, dt: float, rng: np.random.Generator) -> None:
         """Advance the slow variations."""
-        self._dv.step(dt, rng)
-        self._dbeta.step(dt, rng)
+        self.advance(dt, rng.standard_normal(self.DRAWS).tolist())
+
+    def advance(self, dt: float, n: Sequence[float]) -> None:
+        """:meth:`step` with its :attr:`DRAWS` standard normal draws given, in the order
+        ``step`` takes them from the generator (one call for many draws is the same stream
+        of numbers as one call each)."""
+        self._dv.advance(dt, n[0])
+        self._dbeta.advance(dt, n[1])
 
     @property
     def velocity_ned(self) -> np.ndarray:

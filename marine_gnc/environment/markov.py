@@ -24,9 +24,13 @@ class GaussMarkov:
 
     def step(self, dt: float, rng: np.random.Generator) -> float:
         """Advance by ``dt`` and return the new value."""
+        return self.advance(dt, rng.standard_normal())
+
+    def advance(self, dt: float, n: float) -> float:
+        """:meth:`step` with its draw ``n`` ~ N(0, 1) given (drawn with others in one call)."""
         key = (dt, self.sigma, self.time_constant)
         if key != self._key:
             a = math.exp(-dt / self.time_constant)
             self._key, self._a, self._k = key, a, self.sigma * math.sqrt(1.0 - a * a)
-        self.x = self._a * self.x + self._k * rng.standard_normal()
+        self.x = self._a * self.x + self._k * n
         return self.x

@@ -17,6 +17,7 @@ The model is discretized exactly (zero-order-hold transition, Van Loan for the n
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 from scipy.linalg import expm
@@ -88,14 +89,21 @@ class WaveMotion:
         self.step_floats(rng)
         return self.eta_w
 
+    #: standard normal draws a step takes (two per DOF)
+    DRAWS = 6
+
     def step_floats(self, rng: np.random.Generator) -> None:
         """Advance one step: x_i <- Ad x_i + Kw_i Ld n_i per DOF i, n_i ~ N(0, I_2).
 
         In Python floats (a dozen numpy calls on 2-vectors cost more than the arithmetic);
         the same draws in the same order as ``rng.standard_normal((3, 2))``.
         """
+        self.advance(rng.standard_normal(self.DRAWS).tolist())
+
+    def advance(self, n: Sequence[float]) -> None:
+        """:meth:`step_floats` with its :attr:`DRAWS` draws given (n_0 of the first DOF,
+        its n_1, then the next DOF's), as ``step_floats`` takes them from the generator."""
         (a00, a01, a10, a11), (l00, l01, l10, l11), kw = self._floats
-        n = rng.standard_normal(6).tolist()
         x = self.x.tolist()
         for i, k in enumerate(kw):
             n0, n1 = n[2 * i], n[2 * i + 1]

@@ -12,6 +12,7 @@ relative wind (0 = on the bow).
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -42,11 +43,19 @@ class Wind:
         self._ddir = GaussMarkov(direction_std, T_mean)
         self._gust = GaussMarkov(gust_std, T_gust)
 
+    #: standard normal draws a step takes (mean, direction, gust)
+    DRAWS = 3
+
     def step(self, dt: float, rng: np.random.Generator) -> None:
         """Advance the slowly varying mean and the gusts."""
-        self._dmean.step(dt, rng)
-        self._ddir.step(dt, rng)
-        self._gust.step(dt, rng)
+        self.advance(dt, rng.standard_normal(self.DRAWS).tolist())
+
+    def advance(self, dt: float, n: Sequence[float]) -> None:
+        """:meth:`step` with its :attr:`DRAWS` standard normal draws given, in ``step``'s
+        order (see :meth:`Current.advance <marine_gnc.environment.current.Current.advance>`)."""
+        self._dmean.advance(dt, n[0])
+        self._ddir.advance(dt, n[1])
+        self._gust.advance(dt, n[2])
 
     @property
     def velocity_ned(self) -> np.ndarray:

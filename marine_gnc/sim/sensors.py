@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -90,7 +91,12 @@ class Gyrocompass:
     def measure(self, psi_total: float, rng: np.random.Generator,
                 t: float | None = None) -> float:
         """Measured heading in [-pi, pi)."""
-        value = ssa(psi_total + self.noise_std * rng.standard_normal())
+        return self.reading(psi_total, rng.standard_normal(), t)
+
+    def reading(self, psi_total: float, n: float, t: float | None = None) -> float:
+        """:meth:`measure` with its draw ``n`` ~ N(0, 1) given (drawn with the rate gyro's
+        in one call: the same numbers in the same order)."""
+        value = ssa(psi_total + self.noise_std * n)
         if (t is not None and self._last is not None
                 and any(a <= t < b for a, b in self.frozen_windows)):
             return self._last
@@ -104,6 +110,16 @@ class RateGyro:
 
     noise_std: float = 0.0005
 
+    #: standard normal draws a measurement takes (p, q, r)
+    DRAWS = 3
+
     def measure(self, rates: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Measured rates."""
-        return np.asarray(rates, dtype=float) + self.noise_std * rng.standard_normal(3)
+        p, q, r = np.asarray(rates, dtype=float).tolist()
+        return self.reading(p, q, r, rng.standard_normal(self.DRAWS).tolist())
+
+    def reading(self, p: float, q: float, r: float, n: Sequence[float]) -> np.ndarray:
+        """:meth:`measure` of the rates (p, q, r) with its :attr:`DRAWS` draws given; in
+        floats, the operations of the array form (rates + noise_std n), the same bits."""
+        s = self.noise_std
+        return np.array([p + s * n[0], q + s * n[1], r + s * n[2]])

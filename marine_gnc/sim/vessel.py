@@ -145,9 +145,14 @@ class Plant:
         # In Python floats from the environment to the state: on 2- and 3-vectors every numpy
         # call costs more than its arithmetic (bench/bench_pvs.py).
         dt = self.dt
-        self.current.step(dt, self.rng_env)
-        self.wind.step(dt, self.rng_env)
-        self.waves.step_floats(self.rng_env)
+        # the environment's draws in one call: the same numbers, in the same order, as each
+        # model's own step took them (bench/bench_pvs.py: six calls cost 2.7x one)
+        c, w = self.current.DRAWS, self.wind.DRAWS
+        n = c + w + self.waves.DRAWS
+        z = self.rng_env.standard_normal(n).tolist()
+        self.current.advance(dt, z[:c])
+        self.wind.advance(dt, z[c:c + w])
+        self.waves.advance(z[c + w:n])
         x = self.x.tolist()
         psi = x[2]
         wX, wY, wN = wind_force_floats(self.vessel.wind, self.vessel.L, self.wind.velocity(),
@@ -198,10 +203,12 @@ class Plant:
         if want_gnss and self.gnss.available(self.t):
             gnss = self.gnss.measure(self.x[:3] + eta_w, self.rng_sensor, self.t)
         x_yaw, psi_w = waves.x[2].tolist()
-        heading = self.gyro.measure(psi + psi_w, self.rng_sensor, self.t)
+        # the gyrocompass's draw and the rate gyro's in one call (as in step)
+        z = self.rng_sensor.standard_normal(1 + self.rate_gyro.DRAWS).tolist()
+        heading = self.gyro.reading(psi + psi_w, z[0], self.t)
         w0, lam = waves.w0, waves.damping
         r_tot = r + (-w0 * w0 * x_yaw - 2.0 * lam * w0 * psi_w)
-        rates = self.rate_gyro.measure(np.array([0.0, 0.0, r_tot]), self.rng_sensor)
+        rates = self.rate_gyro.reading(0.0, 0.0, r_tot, z[1:])
         u_dot, v_dot, _ = self._nu_dot
         accel = np.array([u_dot - r * v, v_dot + r * u, -self.vessel.g])
         u_rw, v_rw = relative_wind_floats(self.wind.velocity(), psi, (u, v))
