@@ -7,7 +7,12 @@ Candidates, each in its own subprocess (so that two versions of ``marine_gnc`` c
 compared), run round-robin ``--reps`` times (interleaved: a load change hits every candidate
 alike) and timed in CPU time (``time.process_time``) per simulated second, each with a
 single-threaded BLAS (``ONE_BLAS_THREAD``); the min and the median over the repetitions are
-printed, with the numpy version.
+printed, with the numpy version. Each ratio is the median over the rounds of the ratio within
+a round (paired: the two runs of a round are seconds apart; ``pvs`` runs between ``full``
+and ``loop``), beside the ratio of the minima. On a shared host whose speed drifts by tens of
+percent within a minute (seen here: the same run 2.3 to 3.8 ms per simulated second in ten
+consecutive runs, load below 1), the minima of two candidates can come from different
+phases; the paired ratio cannot.
 
 - ``pvs``: PythonVehicleSimulator's (PVS, Fossen's own Python simulator) supply vessel in
   ``DPcontrol`` mode, its ``mainLoop.simulate`` loop without the logging (the loop appends a
@@ -198,12 +203,12 @@ def main() -> None:
         if old is not None:
             roots['@' + args.baseline] = old
     cands = []
-    pvs = _pvs(args.pvs, not args.no_fetch)
-    if pvs is not None:
-        cands.append(('pvs', 'pvs', pvs))
     for tag, root in roots.items():
         cands += [(f'full{tag}', 'full', root), (f'loop{tag}', 'loop', root),
                   (f'plant{tag}', 'plant', root)]
+    pvs = _pvs(args.pvs, not args.no_fetch)
+    if pvs is not None:         # between full and loop: next to both in each round
+        cands.insert(1, ('pvs', 'pvs', pvs))
     print(f'numpy {numpy.__version__}, python {sys.version.split()[0]}, '
           f'{os.cpu_count()} CPUs; {args.seconds:.0f} s simulated per run, '
           f'{args.reps} interleaved repetitions, CPU time, BLAS single-threaded')
@@ -229,22 +234,25 @@ def main() -> None:
         for name, v in per_s.items():
             print(f'  {name:22s} {min(v):8.2f} / {statistics.median(v):8.2f}')
         if 'pvs' in per_s:
-            med = statistics.median
             for kind, what in (('loop', 'control loop, no sensors/observer'),
                                ('full', 'the full DP loop of make demo')):
-                if kind not in per_s:
-                    continue
-                print(f'  {kind} / pvs              '
-                      f'{min(per_s[kind]) / min(per_s["pvs"]):.2f}x (median '
-                      f'{med(per_s[kind]) / med(per_s["pvs"]):.2f}x): {what}')
+                if kind in per_s:
+                    print(f'  {kind} / pvs              {_ratio(per_s[kind], per_s["pvs"])}: '
+                          f'{what}')
         for tag in roots:
             if tag:
                 for kind in ('plant', 'loop', 'full'):
-                    if kind + tag not in per_s or kind not in per_s:
-                        continue
-                    a, b = per_s[kind + tag], per_s[kind]
-                    print(f'  {kind} speed-up vs {tag[1:]:9s} {min(a) / min(b):.2f}x '
-                          f'(median {statistics.median(a) / statistics.median(b):.2f}x)')
+                    if kind + tag in per_s and kind in per_s:
+                        print(f'  {kind} speed-up vs {tag[1:]:9s} '
+                              f'{_ratio(per_s[kind + tag], per_s[kind])}')
+
+
+def _ratio(a: list, b: list) -> str:
+    """a / b paired round by round: the median of the rounds' ratios, their range, and the
+    ratio of the minima (a candidate left out in a round is left out of every round)."""
+    r = sorted(x / y for x, y in zip(a, b))
+    return (f'{statistics.median(r):.2f}x (rounds {r[0]:.2f}-{r[-1]:.2f}x; '
+            f'min / min {min(a) / min(b):.2f}x)')
 
 
 if __name__ == '__main__':
