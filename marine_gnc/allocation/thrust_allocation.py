@@ -430,7 +430,7 @@ class ThrustAllocator:
             if dt is None or not (math.isfinite(dt) and dt > 0):
                 raise ValueError(f'dt must be a positive number with previous, got {dt}')
             Tl, al = prev = self._previous(previous)
-            per = self._per_dt.get(dt) or self._dt_limits(dt)
+            per = self._dt_limits(dt)
             # Each previous thrust projected into the magnitude limits first, in floats: the
             # operations of the array form (clip; mod, cos, minimum for an azimuth). The
             # min/max calls written as conditionals, which give the same floats (lo <= hi;
@@ -452,7 +452,7 @@ class ThrustAllocator:
                 T = lo if T < lo else (hi if T > hi else T)
                 c = hi_c / math.cos(abs(a % sector - half))
                 T = c if c < T else T               # min(T, c)
-                self._azimuth_rows_w(T / hi, a, per[i], wx, wy, jx, jy, lb, ub, coef, rhs)
+                self._azimuth_rows(T / hi, a, per[i], wx, wy, jx, jy, lb, ub, coef, rhs)
                 ends.append(len(rhs))
         problem, tau_f = self._stack(st, tau, lb, ub, coef, rhs, tuple(ends))
         return problem, st, mask, prev, tau_f
@@ -536,15 +536,15 @@ class ThrustAllocator:
                 d = thr[i].rate_limit * dt
                 lb[j] = max(-1.0, (T[i] - d) / thr[i].max_thrust)
                 ub[j] = min(1.0, (T[i] + d) / thr[i].max_thrust)
-            extra: list = []
             for i, jx, jy in st.azi:
+                coef: list = []
                 self._azimuth_rows(float(T[i]) / thr[i].max_thrust, float(a[i]),
-                                   self._period_limits(thr[i], dt), jx, jy, lb, ub, extra)
-            for jx, jy, cx, cy, b in extra:
-                row = np.zeros(m + 3)
-                row[jx], row[jy] = cx, cy
-                rows.append(row)
-                rhs.append(b)
+                                   self._period_limits(thr[i], dt), 1.0, 1.0, jx, jy, lb, ub,
+                                   coef, rhs)
+                for k in range(0, len(coef), 2):
+                    row = np.zeros(m + 3)
+                    row[jx], row[jy] = coef[k], coef[k + 1]
+                    rows.append(row)
         A_in = np.vstack([st.poly_A] + [r[None, :] for r in rows]) / st.sqrt_h
         b_in = np.concatenate((st.poly_b, rhs))
         w = st.sqrt_h[:m]
@@ -569,49 +569,25 @@ class ThrustAllocator:
         return per
 
     @staticmethod
-    def _azimuth_rows(Tn: float, a_p: float, limits: tuple, jx: int, jy: int, lb, ub,
-                      out: list) -> None:
-        """Slew-sector and thrust-rate rows (scaled) of one azimuth at previous thrust Tn (as
-        a fraction of max thrust) and angle a_p, over the period ``limits``
-        (:meth:`_period_limits`), appended to ``out`` as (jx, jy, cx, cy, rhs):
-        cx x_jx + cy x_jy <= rhs; may tighten lb/ub instead."""
-        _, delta, d, cos_delta = limits
-        ca, sa = math.cos(a_p), math.sin(a_p)
-        radial = delta < 0.5 * math.pi and Tn - d <= (Tn + d) * cos_delta
-        if delta < 0.5 * math.pi:
-            lo, hi = a_p - delta, a_p + delta
-            out.append((jx, jy, math.sin(lo), -math.cos(lo), 0.0))     # left of the lower ray
-            out.append((jx, jy, -math.sin(hi), math.cos(hi), 0.0))     # right of the upper ray
-        elif delta < math.pi:
-            out.append((jx, jy, -ca, -sa, 0.0))                        # d_p . f >= 0
-        if radial:
-            out.append((jx, jy, ca, sa, (Tn + d) * cos_delta))
-            if Tn - d > 0.0:
-                out.append((jx, jy, -ca, -sa, -(Tn - d)))
-        else:
-            # Box on (Fx, Fy): |dF| <= d bounds the magnitude rate by rate_limit.
-            e = d / math.sqrt(2.0)
-            fx, fy = Tn * ca, Tn * sa
-            lb[jx], ub[jx] = max(-1.0, fx - e), min(1.0, fx + e)
-            lb[jy], ub[jy] = max(-1.0, fy - e), min(1.0, fy + e)
-
-    @staticmethod
-    def _azimuth_rows_w(Tn: float, a_p: float, limits: tuple, wx: float, wy: float, jx: int,
-                        jy: int, lb: list, ub: list, coef: list, rhs: list) -> None:
-        """:meth:`_azimuth_rows` as :meth:`_stack` takes them: each row's entries divided by
-        sqrt(h) of its columns (wx, wy) appended to ``coef``, its right-hand side to ``rhs``
-        (the same floats; the tuples of _azimuth_rows cost more than this arithmetic)."""
+    def _azimuth_rows(Tn: float, a_p: float, limits: tuple, wx: float, wy: float, jx: int,
+                      jy: int, lb: list, ub: list, coef: list, rhs: list) -> None:
+        """Slew-sector and thrust-rate rows of one azimuth at previous thrust Tn (as a
+        fraction of max thrust) and angle a_p, over the period ``limits``
+        (:meth:`_period_limits`): cx x_jx + cy x_jy <= rhs, the two entries of each row
+        divided by sqrt(h) of its columns (wx, wy: 1.0 for the unwhitened rows of
+        :meth:`build_qp_reference`) appended to ``coef``, its right-hand side to ``rhs``; may
+        tighten lb/ub (a box on the force) instead."""
         _, delta, d, cos_delta = limits
         ca, sa = math.cos(a_p), math.sin(a_p)
         radial = False
         if delta < 0.5 * math.pi:
             lo, hi = a_p - delta, a_p + delta
-            coef += (math.sin(lo) / wx, -math.cos(lo) / wy,         # the lower ray
-                     -math.sin(hi) / wx, math.cos(hi) / wy)         # the upper ray
+            coef += (math.sin(lo) / wx, -math.cos(lo) / wy,         # left of the lower ray
+                     -math.sin(hi) / wx, math.cos(hi) / wy)         # right of the upper ray
             rhs += (0.0, 0.0)
             radial = Tn - d <= (Tn + d) * cos_delta
         elif delta < math.pi:
-            coef += (-ca / wx, -sa / wy)
+            coef += (-ca / wx, -sa / wy)                            # d_p . f >= 0
             rhs.append(0.0)
         if radial:
             coef += (ca / wx, sa / wy)
@@ -620,6 +596,7 @@ class ThrustAllocator:
                 coef += (-ca / wx, -sa / wy)
                 rhs.append(-(Tn - d))
         else:
+            # Box on (Fx, Fy): |dF| <= d bounds the magnitude rate by rate_limit.
             e = d / math.sqrt(2.0)
             fx, fy = Tn * ca, Tn * sa
             lb[jx], ub[jx] = max(-1.0, fx - e), min(1.0, fx + e)

@@ -296,7 +296,7 @@ class ReferenceModel3:
             w, z = self.wn, self.zeta
             self._a = w * w * (self._rf - self._x) - 2.0 * z * w * self._v
         else:
-            return self._update_saturated(float(dt))
+            self._update_saturated(float(dt))
         h = self.heading_index
         if h is not None and abs(self._x[h]) > 2.0 * math.pi:
             self._recentre(h)
@@ -309,25 +309,17 @@ class ReferenceModel3:
         self._rf[h] -= shift
         self._r[h] -= shift
 
-    def _update_saturated(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`update` of a saturated model: per DOF a classical RK4 of :func:`_field`
-        on Python floats (the DOF are decoupled, and a dozen numpy calls on 3-vectors cost
-        more than the arithmetic), v clipped to its limit, a from the field; the matrix form
-        is :meth:`update_reference`. The outputs are built from the floats (the heading
-        wrapped), as :meth:`output` gives them."""
+    def _update_saturated(self, dt: float) -> None:
+        """The step of :meth:`update` of a saturated model: per DOF a classical RK4 of
+        :func:`_field` on Python floats (the DOF are decoupled, and a dozen numpy calls on
+        3-vectors cost more than the arithmetic), v clipped to its limit, a from the field;
+        the matrix form is :meth:`update_reference`."""
         h, d6 = 0.5 * dt, dt / 6.0
         rfs, xs, vs = self._rf.tolist(), self._x.tolist(), self._v.tolist()
         acc = [0.0, 0.0, 0.0]
         for i, (r, p) in enumerate(zip(self._r.tolist(), self._dof_params)):
             rfs[i], xs[i], vs[i], acc[i] = _rk4_dof(rfs[i], xs[i], vs[i], r, p, dt, h, d6)
         self._rf[:], self._x[:], self._v[:], self._a[:] = rfs, xs, vs, acc
-        k = self.heading_index
-        if k is not None:
-            if abs(xs[k]) > 2.0 * math.pi:
-                self._recentre(k)
-                xs[k] = float(self._x[k])
-            xs[k] = ssa(xs[k])
-        return np.array(xs), np.array(vs), np.array(acc)
 
     def output(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Current (eta_d, eta_d_dot, eta_d_ddot), heading of eta_d wrapped to [-pi, pi)."""

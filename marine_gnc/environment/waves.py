@@ -128,8 +128,15 @@ class WaveMotion:
     @property
     def eta_w_dot(self) -> np.ndarray:
         """Rate of the WF motion (noise-free part of the derivative)."""
+        return np.array(self.eta_w_dot_floats())
+
+    def eta_w_dot_floats(self) -> tuple[float, float, float]:
+        """:attr:`eta_w_dot` as three floats: -w0^2 xi_1 - 2 lambda w0 xi_2 per DOF (the
+        plant reads the yaw rate every period)."""
         w0, lam = self.w0, self.damping
-        return -w0 * w0 * self.x[:, 0] - 2.0 * lam * w0 * self.x[:, 1]
+        a, b = -w0 * w0, 2.0 * lam * w0
+        (n1, n2), (e1, e2), (y1, y2) = self.x.tolist()
+        return a * n1 - b * n2, a * e1 - b * e2, a * y1 - b * y2
 
 
 def wave_drift_force(Hs: float, direction_from: float, psi: float,

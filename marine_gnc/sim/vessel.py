@@ -195,19 +195,17 @@ class Plant:
     def measure(self, want_gnss: bool = True) -> Measurements:
         """Sample the sensors at the current time (GNSS only when due and available)."""
         # In Python floats where the operands are scalars: the same operations, in the same
-        # order, as on the arrays (eta_w_dot of the WF model written out for yaw).
+        # order, as on the arrays.
         waves = self.waves
         eta_w = waves.eta_w
         n, e, psi, u, v, r = self.x.tolist()
         gnss = None
         if want_gnss and self.gnss.available(self.t):
             gnss = self.gnss.measure(self.x[:3] + eta_w, self.rng_sensor, self.t)
-        x_yaw, psi_w = waves.x[2].tolist()
         # the gyrocompass's draw and the rate gyro's in one call (as in step)
         z = self.rng_sensor.standard_normal(1 + self.rate_gyro.DRAWS).tolist()
-        heading = self.gyro.reading(psi + psi_w, z[0], self.t)
-        w0, lam = waves.w0, waves.damping
-        r_tot = r + (-w0 * w0 * x_yaw - 2.0 * lam * w0 * psi_w)
+        heading = self.gyro.reading(psi + eta_w.item(2), z[0], self.t)
+        r_tot = r + waves.eta_w_dot_floats()[2]
         rates = self.rate_gyro.reading(0.0, 0.0, r_tot, z[1:])
         u_dot, v_dot, _ = self._nu_dot
         accel = np.array([u_dot - r * v, v_dot + r * u, -self.vessel.g])

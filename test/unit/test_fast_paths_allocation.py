@@ -1,7 +1,7 @@
 """The allocation's per-call path against its array form (issue 29).
 
 The whitened QP is filled into one buffer per pattern of rate and slew rows (one indexed
-assignment), its rows come from a whitened copy of ``_azimuth_rows``, daqp takes it in its LDP
+assignment), its rows come from ``_azimuth_rows`` already whitened, daqp takes it in its LDP
 form (H = I and f = 0 passed as None), and the result's residual and requested tau are formed
 in floats. Each is compared here with the array form over random demands, previous commands,
 periods and failures: equal, since both take the same floating-point operations.

@@ -13,13 +13,12 @@ review put the calls back, with the quick paths where they belong (``finite_scal
   ``_passes``, accepted, rejected and reset.
 - :class:`FrozenSignal.check`: the same answers as ``_changed``.
 - The observer loop: the estimate's views are the slices of ``published``; ``on_tau`` keeps
-  its own copy of tau; a whole run gives the estimates of ``HoldOne.offer``'s path, bit for
-  bit.
+  its own copy of tau. (The tick's shortcut past ``HoldOne.offer`` is gone: ``on_imu`` is
+  that path, and no longer has a written-out copy here to be compared with.)
 """
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -28,7 +27,7 @@ import pytest
 from marine_gnc.core.kinematics import ssa
 from marine_gnc.estimation.kalman import DPKalmanFilter, HEADING_ROWS, joseph_update_scalar
 from marine_gnc.estimation.signal_checks import FrozenSignal
-from marine_gnc.loops.observer import CONTROL_TAU, IMU, ObserverLoop
+from marine_gnc.loops.observer import CONTROL_TAU, ObserverLoop
 from marine_gnc.models.vessel import load_vessel
 
 V = load_vessel('supply_vessel')
@@ -186,37 +185,3 @@ def test_on_tau_keeps_its_own_copy():
     loop.on_tau(CONTROL_TAU, [4, 5, 6], 1.15)           # not an array: converted
     assert loop.taus[CONTROL_TAU][0].dtype == np.float64
     assert loop.tau_first[CONTROL_TAU] == 1.1
-
-
-def _on_imu_reference(loop: ObserverLoop, t: float, psi: float, now: float) -> list:
-    """on_imu as it was written: every tick through HoldOne.offer."""
-    loop.admit_stamp(IMU, t)
-    loop.imu_watch.feed(now)
-    late = loop.hold.late
-    out = loop.hold.offer(loop._tau_due, t, psi, None)
-    if loop.hold.late > late:
-        loop.events['tau_sync_timeouts'] += 1
-    return [e for e in out if e is not None]
-
-
-def test_tick_shortcut_is_holdone_offer():
-    a = _loop()
-    b = copy.deepcopy(a)
-    rng = np.random.default_rng(11)
-    t = 1.1
-    for k in range(200):
-        t = round(t + 0.1, 9)
-        psi = float(0.3 + 0.01 * math.sin(0.1 * k) + rng.normal(0.0, 1e-3))
-        if k % 5 == 0:
-            p = np.array([20.0, -8.0]) + rng.normal(0.0, 0.3, 2)
-            a.on_fix(p.copy(), t)
-            b.on_fix(p.copy(), t)
-        ea, eb = a.on_imu(t, psi, t), _on_imu_reference(b, t, psi, t)
-        tau = rng.normal(0.0, 1e5, 3)
-        if k % 9 not in (4, 5):             # else a tick waits for its tau, the next is late
-            ea += a.on_tau(CONTROL_TAU, tau, t)
-            eb += b.on_tau(CONTROL_TAU, tau, t)
-        assert len(ea) == len(eb)
-        for x, y in zip(ea, eb):
-            assert x.t == y.t and _same(x.eta, y.eta) and _same(x.P_nu, y.P_nu)
-    assert a.events == b.events and a.events['tau_sync_timeouts'] >= 10

@@ -45,9 +45,6 @@ def pole_placement_gains(M, D, wn=0.08, zeta=1.0, ki_ratio=0.1):
     return Kp, Kd, Ki
 
 
-#: the period of ssa, for its float form written out in PIDLaw._law_floats
-_TWO_PI = 2.0 * math.pi
-
 #: headings at which :func:`check_pid_design` checks the closed loop (every 5 deg)
 DESIGN_HEADINGS = np.radians(np.arange(0.0, 360.0, 5.0))
 
@@ -335,9 +332,9 @@ class PIDLaw(DPLaw):
         kp, kd, ki, m, d = self.__dict__['_rows'] or self._float_rows()
         psi = eta[2]
         c, s = math.cos(psi), math.sin(psi)
-        # e = eta - eta_d, the heading error through ssa (its float form, inline)
+        # e = eta - eta_d, the heading error through ssa
         e0, e1 = eta[0] - eta_d[0], eta[1] - eta_d[1]
-        e2 = (psi - eta_d[2] + math.pi) % _TWO_PI - math.pi
+        e2 = ssa(psi - eta_d[2])
         z0, z1, z2 = self.z.tolist()
         # u = Kp e + Ki z (NED), to BODY below
         u0, u1, u2 = _mv(kp, e0, e1, e2)
